@@ -1,0 +1,49 @@
+"""hevopt: controller design workbench for engine start-stop vibration of power-split hybrids.
+
+The public API is re-exported here lazily, so ``import hevopt`` (and the CLI's start-up) stays
+light; heavy modules load on first use.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from typing import Any
+
+__version__ = "0.1.0"
+
+_EXPORTS: dict[str, str] = {
+    # errors
+    "HevoptError": "hevopt.errors",
+    "ProblemError": "hevopt.errors",
+    "NoSolutionError": "hevopt.errors",
+    # parameters and problems
+    "VehicleParams": "hevopt.params",
+    "TwoMassParams": "hevopt.params",
+    "load_vehicle": "hevopt.params",
+    "Problem": "hevopt.problem",
+    "load_problem": "hevopt.problem",
+    # solving
+    "solve": "hevopt.api",
+    # analysis
+    "resonance_peak": "hevopt.analysis",
+    "two_mass_poles": "hevopt.analysis",
+    "chain_modes": "hevopt.analysis",
+    # gains
+    "load_gains": "hevopt.gains",
+}
+
+__all__ = ["__version__", *sorted(_EXPORTS)]
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        module = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'hevopt' has no attribute {name!r}") from None
+    value = getattr(import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

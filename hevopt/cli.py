@@ -1,0 +1,112 @@
+"""``hevopt``: solve design problems, validate and export gains.
+
+Kept thin and light: only argparse and the standard library at start-up; each command imports
+what it needs. Exit status 0 on success, 2 on bad input, 3 when a problem has no solution.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import __version__
+
+__all__ = ["main"]
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="hevopt",
+        description="Controller design workbench for engine start-stop vibration of dual-motor "
+                    "power-split hybrids.",
+        epilog="Exit status: 0 success, 2 bad input, 3 no solution (infeasible or failed solve).")
+    ap.add_argument("--version", action="version", version=f"hevopt {__version__}")
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND")
+
+    s = sub.add_parser("solve", help="solve a problem file and write result.json and figures")
+    s.add_argument("problem", type=Path, help="problem file (TOML) with a top-level 'kind'")
+    s.add_argument("--out", type=Path, default=None,
+                   help="output folder (default: results/<problem name>/)")
+    s.add_argument("--quiet", action="store_true", help="no progress display or summary")
+    s.add_argument("--no-figures", action="store_true", help="write result files only")
+
+    v = sub.add_parser("validate", help="check a gains.json against its schema, or a problem file")
+    v.add_argument("file", type=Path)
+
+    e = sub.add_parser("export", help="export tuned gains to another runtime")
+    esub = e.add_subparsers(dest="target", metavar="TARGET")
+    c = esub.add_parser("c", help="C99 source and header of the discrete-time controller")
+    c.add_argument("gains", type=Path, help="a gains.json written by 'hevopt solve'")
+    c.add_argument("--out", type=Path, required=True, help="output folder")
+    c.add_argument("--prefix", default="hevopt_ctrl", help="C identifier prefix")
+    return ap
+
+
+def _fail(exc: BaseException) -> int:
+    status = getattr(exc, "exit_status", 1)
+    print(f"hevopt: error: {exc}", file=sys.stderr)
+    return status
+
+
+def _solve(args: argparse.Namespace) -> int:
+    from .problem import kind_module, load_problem
+
+    problem = load_problem(args.problem)
+    mod = kind_module(problem.kind)
+    result = mod.solve(problem, progress=not args.quiet)
+    out = args.out if args.out is not None else Path("results") / problem.name
+    written = mod.write_outputs(result, out, figures=not args.no_figures)
+    if not args.quiet:
+        print(mod.summary(result))
+        print("wrote: " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def _validate(args: argparse.Namespace) -> int:
+    path: Path = args.file
+    if path.suffix == ".toml":
+        from .problem import load_problem
+
+        problem = load_problem(path)
+        print(f"{path}: valid {problem.kind} problem '{problem.name}'")
+        return 0
+    from .gains import validate_file
+
+    doc = validate_file(path)
+    print(f"{path}: valid gains file (schema version {doc['schema_version']})")
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    if args.target != "c":
+        print("hevopt: error: export needs a target, e.g. 'hevopt export c GAINS.json --out DIR'",
+              file=sys.stderr)
+        return 2
+    from .codegen import export_c
+
+    written = export_c(args.gains, args.out, prefix=args.prefix)
+    print("wrote: " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``hevopt`` console script; returns the exit status."""
+    args = _parser().parse_args(argv)
+    if args.command is None:
+        _parser().print_help()
+        return 2
+    from .errors import HevoptError
+
+    handlers = {"solve": _solve, "validate": _validate, "export": _export}
+    try:
+        return handlers[args.command](args)
+    except HevoptError as exc:
+        return _fail(exc)
+    except KeyboardInterrupt:
+        print("hevopt: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

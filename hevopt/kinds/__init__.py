@@ -1,0 +1,1 @@
+"""Design-problem kinds: each module parses, solves, writes and summarises one kind."""

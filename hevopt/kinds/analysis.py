@@ -1,0 +1,198 @@
+"""``kind = "analysis"``: the two-mass resonance peak, its attenuation by f, the chain's modes.
+
+Tables::
+
+    [two_mass]            # optional: override the parameters derived by Eqs. (21)-(24)
+    J_d = 6.83            # kg m^2
+    J_b = 139.0           # kg m^2
+    k_b = 7588.0          # N m/rad
+    c_b = 44.45           # N m s/rad
+
+    [feedback]            # optional: the closed loop of Eqs. (31)-(35)
+    f = 60.0              # N m s/rad
+    sweep = [0, 20, 60]   # optional: more gains for a peak-versus-f table
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..analysis import chain_modes, resonance_peak, two_mass_gain, two_mass_poles
+from ..config import Table
+from ..models.driveline import chain_param_vector, two_mass_freq, two_mass_param_vector
+from ..params import TwoMassParams, VehicleParams
+from ..problem import Problem, ProblemContext
+from ..results import save_figure, write_json
+
+__all__ = ["AnalysisResult", "AnalysisSpec", "parse", "solve", "summary", "write_outputs"]
+
+
+@dataclass(frozen=True)
+class AnalysisSpec:
+    """Two-mass parameters (derived or overridden), an optional gain f and a sweep of gains."""
+
+    two_mass: TwoMassParams
+    two_mass_source: str
+    f: float | None
+    sweep: tuple[float, ...] = ()
+
+
+def parse_two_mass(t: Table, vehicle: VehicleParams) -> tuple[TwoMassParams, str]:
+    """The ``[two_mass]`` override table, if any, on top of Eqs. (21)-(24)."""
+    derived = TwoMassParams.from_vehicle(vehicle)
+    tm_t = t.table("two_mass", None)
+    if tm_t is None:
+        return derived, "derived from the vehicle (Eqs. 21-24)"
+    over = {k: tm_t.number(k, positive=True) for k in ("J_d", "J_b", "k_b", "c_b")
+            if tm_t.has(k)}
+    tm_t.done()
+    if not over:
+        raise t.error("two_mass", {}, "give at least one of J_d, J_b, k_b, c_b")
+    return replace(derived, **over), "overridden in the problem file: " + ", ".join(sorted(over))
+
+
+def parse(t: Table, ctx: ProblemContext) -> AnalysisSpec:
+    tm, source = parse_two_mass(t, ctx.vehicle)
+    fb = t.table("feedback", None)
+    f = None
+    sweep: tuple[float, ...] = ()
+    if fb is not None:
+        f = fb.number("f", nonnegative=True)
+        sweep = fb.numbers("sweep", ())
+        if any(x < 0 for x in sweep):
+            raise fb.error("sweep", list(sweep), "gains f >= 0 are expected")
+        fb.done()
+    return AnalysisSpec(two_mass=tm, two_mass_source=source, f=f, sweep=tuple(sorted(sweep)))
+
+
+@dataclass(frozen=True)
+class AnalysisResult:
+    """Result of an analysis problem; ``to_dict()`` is what ``result.json`` holds."""
+
+    problem: Problem
+    status: str
+    two_mass: dict[str, Any]
+    closed_loop: dict[str, Any] | None
+    chain: dict[str, Any]
+    bode: dict[str, Any]
+    stats: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": "analysis", "status": self.status, "problem": self.problem.to_dict(),
+                "two_mass": self.two_mass, "closed_loop": self.closed_loop,
+                "chain": self.chain, "bode": self.bode, "stats": self.stats}
+
+
+def _bode(tm: TwoMassParams, f: float, freq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    w = 2 * math.pi * freq
+    re, im = two_mass_freq().map(w.size)(two_mass_param_vector(tm), f, w.reshape(1, -1))
+    g = np.array(re).ravel() + 1j * np.array(im).ravel()
+    return np.abs(g), np.unwrap(np.angle(g)) * 180 / math.pi
+
+
+def _poles(p: np.ndarray) -> list[list[float]]:
+    return [[float(z.real), float(z.imag)] for z in p]
+
+
+def attenuation_db(open_gain: float, closed_gain: float) -> float:
+    return 20.0 * math.log10(open_gain / closed_gain)
+
+
+def solve(problem: Problem, *, progress: bool = False) -> AnalysisResult:
+    t0 = time.perf_counter()
+    spec: AnalysisSpec = problem.spec
+    tm = spec.two_mass
+    pk = resonance_peak(tm)
+    if pk.freq_hz is None:
+        from ..errors import NoSolutionError
+
+        raise NoSolutionError(f"the open loop has no resonance peak in the band "
+                              f"{pk.band_hz[0]:.3f}-{pk.band_hz[1]:.3f} Hz")
+    anti = math.sqrt(tm.k_b / tm.J_b) / (2 * math.pi)
+    mode = math.sqrt(tm.k_b * (1 / tm.J_d + 1 / tm.J_b)) / (2 * math.pi)
+    two_mass = {
+        "J_d": tm.J_d, "J_b": tm.J_b, "k_b": tm.k_b, "c_b": tm.c_b,
+        "source": spec.two_mass_source,
+        "peak_hz": pk.freq_hz, "peak_gain": pk.gain, "peak_band_hz": list(pk.band_hz),
+        "antiresonance_hz": anti, "undamped_mode_hz": mode,
+        "poles": _poles(two_mass_poles(tm)),
+    }
+    closed = None
+    if spec.f is not None:
+        cl = resonance_peak(tm, spec.f, band_hz=pk.band_hz)
+        sweep = []
+        for fv in sorted(set(spec.sweep) | {0.0, spec.f}):
+            s = resonance_peak(tm, fv, band_hz=pk.band_hz)
+            sweep.append({"f": fv, "peak_hz": s.freq_hz, "peak_gain": s.gain,
+                          "attenuation_db": attenuation_db(pk.gain, s.gain)})
+        closed = {"f": spec.f, "peak_hz": cl.freq_hz, "peak_gain": cl.gain,
+                  "attenuation_db": attenuation_db(pk.gain, cl.gain),
+                  "poles": _poles(two_mass_poles(tm, spec.f)), "sweep": sweep}
+    p = chain_param_vector(problem.vehicle)
+    free = chain_modes(p)
+    held = chain_modes(p, carrier_held=True)
+    chain = {
+        "modes_hz": list(free.freq_hz), "damping_ratios": list(free.damping_ratios),
+        "damped_modes_hz": list(free.damped_freq_hz),
+        "mode_shapes": {"coordinates": list(free.coordinates), "columns": free.shapes.T.tolist()},
+        "rigid_modes": free.rigid_modes,
+        "carrier_held": {"modes_hz": list(held.freq_hz),
+                         "damping_ratios": list(held.damping_ratios)},
+        "lowest_vs_two_mass": free.freq_hz[0] / pk.freq_hz,
+        "note": ("With both motors torque-controlled the carrier and engine are free to "
+                 "counter-rotate against the ring through the sun-rotor coupling of the mass "
+                 "matrix, which lowers the effective inertia the half-shafts see and raises the "
+                 "shuffle mode above the two-mass value. Holding the carrier (the assumption of "
+                 "Eq. 21's ratios) brings the chain's lowest mode back to the two-mass value."),
+    }
+    freq = np.geomspace(0.3, 60.0, 500)
+    mag, ph = _bode(tm, 0.0, freq)
+    bode: dict[str, Any] = {"freq_hz": freq, "open_gain": mag, "open_phase_deg": ph}
+    if spec.f is not None:
+        cmag, cph = _bode(tm, spec.f, freq)
+        bode.update(closed_gain=cmag, closed_phase_deg=cph, f=spec.f)
+    stats = {"wall_time_s": time.perf_counter() - t0}
+    return AnalysisResult(problem=problem, status="solved", two_mass=two_mass,
+                          closed_loop=closed, chain=chain, bode=bode, stats=stats)
+
+
+def write_outputs(result: AnalysisResult, out: Path, *, figures: bool = True) -> list[Path]:
+    out = Path(out)
+    written = [write_json(out / "result.json", result)]
+    if figures:
+        from ..plots.analysis import bode_figure
+
+        written.append(save_figure(bode_figure(result, closed=False), out / "bode_open.png"))
+        if result.closed_loop is not None:
+            written.append(save_figure(bode_figure(result, closed=True), out / "bode_closed.png"))
+    return written
+
+
+def summary(result: AnalysisResult) -> str:
+    tm = result.two_mass
+    lines = [
+        f"{result.problem.name}: analysis, {result.status}",
+        f"  two-mass J_d={tm['J_d']:.3f} kg m^2, J_b={tm['J_b']:.1f} kg m^2, "
+        f"k_b={tm['k_b']:.0f} N m/rad, c_b={tm['c_b']:.2f} N m s/rad",
+        f"  open-loop peak {tm['peak_hz']:.4f} Hz, |G| = {tm['peak_gain']:.5f} (rad/s)/(N m); "
+        f"anti-resonance {tm['antiresonance_hz']:.3f} Hz",
+    ]
+    cl = result.closed_loop
+    if cl is not None:
+        where = f"{cl['peak_hz']:.4f} Hz" if cl["peak_hz"] is not None else "none left"
+        lines.append(f"  closed loop f={cl['f']:g} N m s/rad: peak {where}, "
+                     f"|G| = {cl['peak_gain']:.5f}, attenuation {cl['attenuation_db']:.2f} dB")
+    ch = result.chain
+    modes = ", ".join(f"{f:.2f} Hz (zeta {z:.3f})"
+                      for f, z in zip(ch["modes_hz"], ch["damping_ratios"], strict=True))
+    lines.append(f"  torsional chain elastic modes: {modes}")
+    held = ch["carrier_held"]["modes_hz"]
+    lines.append(f"  lowest chain mode / two-mass peak = {ch['lowest_vs_two_mass']:.3f}; "
+                 f"with the carrier held: {held[0]:.2f} Hz")
+    return "\n".join(lines)

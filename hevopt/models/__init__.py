@@ -1,0 +1,1 @@
+"""Symbolic (CasADi) models: gear set, driveline, engine excitation."""

@@ -1,0 +1,1 @@
+"""Figures, built from results only (``matplotlib.figure.Figure``, no pyplot)."""
