@@ -139,7 +139,13 @@ class EngineParams:
     combustion_mean_nm
         Mean indicated torque after ignition at idle, balancing friction (N m).
     firing_ripple_nm
-        Amplitude of the firing-order torque ripple after ignition (N m).
+        Amplitude of the firing-order torque ripple after ignition (N m), on top of the
+        motored gas torque.
+    firing_peak_deg_atdc
+        Crank angle after each firing TDC at which the firing ripple peaks (deg).
+    friction_smoothing_rad_s
+        Speed scale of the smooth sign ``tanh(w / w_s)`` that regularises the friction torque
+        at rest, so that the model is differentiable (rad/s; numerical, not physical).
     """
 
     cylinders: int
@@ -158,6 +164,8 @@ class EngineParams:
     idle_speed_rad_s: float
     combustion_mean_nm: float
     firing_ripple_nm: float
+    firing_peak_deg_atdc: float = 30.0
+    friction_smoothing_rad_s: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -301,6 +309,8 @@ def _engine(t: Table) -> EngineParams:
         idle_speed_rad_s=t.number("idle_speed_rpm", positive=True) * RPM,
         combustion_mean_nm=t.number("combustion_mean_nm", nonnegative=True),
         firing_ripple_nm=t.number("firing_ripple_nm", nonnegative=True),
+        firing_peak_deg_atdc=t.number("firing_peak_deg_atdc", 30.0, lo=0.0, hi=90.0),
+        friction_smoothing_rad_s=t.number("friction_smoothing_rad_s", 0.5, positive=True),
     )
     if out.conrod_m <= out.stroke_m / 2:
         raise t.error("conrod_m", out.conrod_m, "the con-rod must be longer than the crank radius")

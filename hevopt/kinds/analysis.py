@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from ..analysis import chain_modes, resonance_peak, two_mass_gain, two_mass_poles
+from ..analysis import chain_modes, resonance_peak, two_mass_poles
 from ..config import Table
 from ..models.driveline import chain_param_vector, two_mass_freq, two_mass_param_vector
 from ..params import TwoMassParams, VehicleParams

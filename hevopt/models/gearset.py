@@ -12,7 +12,7 @@ Sign conventions (all torques in N m, acting *on* the gear set's shafts):
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import casadi as ca
 
@@ -43,7 +43,7 @@ def gearset_mass_matrix(i01, i02, J_S1, J_S2, J_R, J_PC):  # noqa: ANN001, ANN20
     return ca.substitute(M, w, ca.DM.zeros(2))
 
 
-@lru_cache(maxsize=None)
+@cache
 def gearset_kinematics() -> ca.Function:
     """``(i01, i02, w_pc, w_r) -> (w_s1, w_s2)``, Eq. (14) in speed form."""
     i01, i02, w_pc, w_r = _sym("i01 i02 w_pc w_r")
@@ -53,7 +53,7 @@ def gearset_kinematics() -> ca.Function:
                        ["i01", "i02", "w_pc", "w_r"], ["w_s1", "w_s2"])
 
 
-@lru_cache(maxsize=None)
+@cache
 def gearset_inverse_kinematics() -> ca.Function:
     """``(i01, i02, w_s1, w_s2) -> (w_pc, w_r)``: Eqs. (10)-(11), solved from Eq. (14)."""
     i01, i02, w_s1, w_s2 = _sym("i01 i02 w_s1 w_s2")
@@ -77,7 +77,7 @@ def _generalised_forces(i01, i02, T_E1, T_E2, T_eng, T_L):  # noqa: ANN001, ANN2
 _GS_PARAMS = "i01 i02 J_S1 J_S2 J_R J_PC"
 
 
-@lru_cache(maxsize=None)
+@cache
 def gearset_dynamics() -> ca.Function:
     """Forward dynamics of the rigid set, Eqs. (12)-(14).
 
@@ -93,7 +93,7 @@ def gearset_dynamics() -> ca.Function:
                        ["alpha_pc", "alpha_r"])
 
 
-@lru_cache(maxsize=None)
+@cache
 def gearset_inverse_dynamics() -> ca.Function:
     """Torque distribution of Eq. (15): the motor torques that produce given accelerations.
 
@@ -113,7 +113,7 @@ def gearset_inverse_dynamics() -> ca.Function:
                        ["T_E1", "T_E2"])
 
 
-@lru_cache(maxsize=None)
+@cache
 def ripple_split() -> ca.Function:
     """Ripple coefficients of Eqs. (19)-(20): ``(i01, i02) -> (k1, k2)``.
 
@@ -137,7 +137,7 @@ def ripple_split() -> ca.Function:
     return ca.Function("ripple_split", [i01, i02], [k1, k2], ["i01", "i02"], ["k1", "k2"])
 
 
-@lru_cache(maxsize=None)
+@cache
 def ripple_compensation() -> ca.Function:
     """Motor torques of Eqs. (17)-(20) for a planned motion and a known engine ripple.
 

@@ -21,7 +21,7 @@ def bode_figure(result: Any, *, closed: bool) -> Figure:
     tm = result.two_mass
     ax_m.axvline(tm["peak_hz"], color="0.6", lw=0.8, ls="--")
     ax_m.annotate(f"{tm['peak_hz']:.2f} Hz", (tm["peak_hz"], 20 * np.log10(tm["peak_gain"])),
-                  textcoords="offset points", xytext=(6, 6))
+                  textcoords="offset points", xytext=(8, -14))
     title = "Bode diagram of G(s) = w_d / T (two-mass)"
     if closed and "closed_gain" in b:
         ax_m.semilogx(freq, 20 * np.log10(b["closed_gain"]), color="tab:red",

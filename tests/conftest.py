@@ -1,0 +1,27 @@
+"""Shared fixtures. Matplotlib runs headless in tests."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import pytest  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBLEMS = ROOT / "problems"
+
+
+@pytest.fixture(scope="session")
+def vehicle():
+    from hevopt.params import load_vehicle
+
+    return load_vehicle(PROBLEMS / "reference-vehicle.toml")
+
+
+@pytest.fixture(scope="session")
+def two_mass(vehicle):
+    from hevopt.params import TwoMassParams
+
+    return TwoMassParams.from_vehicle(vehicle)

@@ -1,0 +1,160 @@
+"""Bad input: a one-line error naming file, key, value and what is allowed; exit 2; no output."""
+
+from __future__ import annotations
+
+import shutil
+import string
+from pathlib import Path
+
+import pytest
+from conftest import PROBLEMS
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from hevopt.cli import main
+
+VEHICLE = (PROBLEMS / "reference-vehicle.toml").read_text()
+
+
+def _run(tmp: Path, problem_text: str, vehicle_text: str | None = VEHICLE, capsys=None):
+    tmp.mkdir(parents=True, exist_ok=True)
+    if vehicle_text is not None:
+        (tmp / "reference-vehicle.toml").write_text(vehicle_text)
+    prob = tmp / "p.toml"
+    prob.write_text(problem_text)
+    out = tmp / "out"
+    status = main(["solve", str(prob), "--out", str(out), "--quiet"])
+    return status, out
+
+
+def _one_line_error(err: str, must: list[str]) -> None:
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("hevopt: error: ")
+    assert "Traceback" not in err
+    for m in must:
+        assert m in lines[0], (m, lines[0])
+
+
+BASE = 'kind = "analysis"\nvehicle = "reference-vehicle.toml"\n'
+
+
+@pytest.mark.parametrize("text, vehicle_edit, must", [
+    (BASE + "colour = 3\n", None, ["p.toml", "colour", "unknown key"]),
+    ('vehicle = "reference-vehicle.toml"\n', None, ["p.toml", "kind", "required"]),
+    ('kind = "nonsense"\n' + 'vehicle = "reference-vehicle.toml"\n', None,
+     ["kind", "'nonsense'", "analysis"]),
+    (BASE + "[feedback]\nf = \"fast\"\n", None, ["feedback.f", "'fast'", "number"]),
+    (BASE + "[feedback]\nf = nan\n", None, ["feedback.f", "nan", "finite"]),
+    (BASE + "[feedback]\nf = -1.0\n", None, ["feedback.f", "-1.0", ">= 0"]),
+    (BASE + "[two_mass]\nJ_d = 0.0\n", None, ["two_mass.J_d", "0.0", "positive"]),
+    (BASE + "[two_mass]\nk_b = -5\n", None, ["two_mass.k_b", "-5", "positive"]),
+    ('kind = "analysis"\nvehicle = "missing.toml"\n', None, ["vehicle", "missing.toml"]),
+    (BASE, ("J_e = 0.18", "J_e = -0.18"), ["reference-vehicle.toml", "inertia.J_e", "positive"]),
+    (BASE, ("k_Ds = 8100.0", "k_Ds = inf"), ["reference-vehicle.toml", "compliance.k_Ds", "finite"]),
+    (BASE, ("[battery]", "[battery]\nvoltage = 200"), ["battery.voltage", "unknown key"]),
+    (BASE, ("cylinders = 4", "cylinders = 4.5"), ["engine.cylinders", "integer"]),
+    ("kind = [\n", None, ["p.toml", "TOML"]),
+])
+def test_clear_one_line_errors(tmp_path, capsys, text, vehicle_edit, must):
+    veh = VEHICLE if vehicle_edit is None else VEHICLE.replace(*vehicle_edit)
+    status, out = _run(tmp_path, text, veh)
+    assert status == 2
+    _one_line_error(capsys.readouterr().err, must)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("make", ["folder", "binary"])
+def test_unreadable_vehicle_include(tmp_path, capsys, make):
+    inc = tmp_path / "reference-vehicle.toml"
+    if make == "folder":
+        inc.mkdir()  # a folder where a file is expected
+    else:
+        inc.write_bytes(b"\xff\xfe\x00 not text")
+    (tmp_path / "p.toml").write_text(BASE)
+    out = tmp_path / "out"
+    status = main(["solve", str(tmp_path / "p.toml"), "--out", str(out), "--quiet"])
+    assert status == 2
+    _one_line_error(capsys.readouterr().err, ["reference-vehicle.toml"])
+    assert not out.exists()
+
+
+def test_existing_output_not_overwritten_on_bad_input(tmp_path, capsys):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "result.json").write_text("previous")
+    prob = tmp_path / "p.toml"
+    shutil.copy(PROBLEMS / "reference-vehicle.toml", tmp_path / "reference-vehicle.toml")
+    prob.write_text(BASE + "[feedback]\nf = true\n")
+    assert main(["solve", str(prob), "--out", str(out), "--quiet"]) == 2
+    assert (out / "result.json").read_text() == "previous"
+    assert sorted(p.name for p in out.iterdir()) == ["result.json"]
+
+
+# --- property-based: malformed and random problem files -----------------------------------
+
+toml_scalar = st.one_of(
+    st.integers(-10**6, 10**6).map(str),
+    st.floats(allow_nan=True, allow_infinity=True).map(
+        lambda x: "nan" if x != x else ("inf" if x == float("inf") else
+                                        ("-inf" if x == float("-inf") else repr(x)))),
+    st.text(string.ascii_letters + " _-", max_size=12).map(lambda s: '"' + s + '"'),
+    st.sampled_from(["true", "false", "[]", "[1, 2]", '["a"]', "{}", "{ a = 1 }"]),
+)
+keys = st.sampled_from(["kind", "vehicle", "name", "f", "J_d", "J_b", "k_b", "c_b", "sweep",
+                        "description", "zzz", "objective"])
+tables = st.sampled_from(["", "[feedback]", "[two_mass]", "[requirements]", "[other]"])
+
+
+@st.composite
+def problem_texts(draw):
+    lines = []
+    if draw(st.booleans()):
+        lines.append('kind = "analysis"')
+    if draw(st.booleans()):
+        lines.append('vehicle = "reference-vehicle.toml"')
+    for _ in range(draw(st.integers(0, 6))):
+        tbl = draw(tables)
+        if tbl:
+            lines.append(tbl)
+        lines.append(f"{draw(keys)} = {draw(toml_scalar)}")
+    if draw(st.booleans()):
+        lines.append(draw(st.text(max_size=20)))  # arbitrary junk, often not TOML
+    return "\n".join(lines) + "\n"
+
+
+@settings(max_examples=120, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(text=problem_texts())
+def test_random_problem_files_never_traceback(tmp_path_factory, capsys, text):
+    tmp = tmp_path_factory.mktemp("h")
+    try:
+        status, out = _run(tmp, text)
+    except SystemExit as exc:  # argparse never runs here, but be explicit
+        pytest.fail(f"SystemExit {exc}")
+    err = capsys.readouterr().err
+    assert status in (0, 2, 3)
+    if status in (2, 3):
+        _one_line_error(err, [])
+        assert not out.exists()
+    if status == 0:
+        assert (out / "result.json").is_file()
+
+
+@settings(max_examples=60, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(key=st.sampled_from(["J_S1", "J_e", "k_Ti", "c_Ds", "mass_kg", "Z_R", "bore_m",
+                            "peak_power_w", "power_limit_w"]), value=toml_scalar)
+def test_random_vehicle_values_never_traceback(tmp_path_factory, capsys, key, value):
+    import re
+
+    veh = re.sub(rf"^{key} = [^#\n]*", f"{key} = {value} ", VEHICLE, count=1, flags=re.M)
+    tmp = tmp_path_factory.mktemp("v")
+    status, out = _run(tmp, BASE + "[feedback]\nf = 10.0\n", veh)
+    err = capsys.readouterr().err
+    assert status in (0, 2, 3)  # 3: a valid vehicle whose two-mass model has no peak in band
+    if status == 2:
+        _one_line_error(err, ["reference-vehicle.toml"])
+    if status in (2, 3):
+        _one_line_error(err, [])
+        assert not out.exists()

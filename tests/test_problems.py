@@ -1,0 +1,62 @@
+"""The catalogue: every problem file in problems/ solves end to end from the CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+from conftest import PROBLEMS
+
+from hevopt.cli import main
+from hevopt.problem import is_problem_file
+
+CATALOGUE = sorted(p for p in PROBLEMS.glob("*.toml") if is_problem_file(p))
+
+
+def test_catalogue_is_not_empty():
+    assert any(p.name == "paper-two-mass.toml" for p in CATALOGUE)
+
+
+@pytest.mark.parametrize("path", CATALOGUE, ids=lambda p: p.stem)
+def test_problem_solves_from_the_cli(path, tmp_path, capsys):
+    out = tmp_path / path.stem
+    status = main(["solve", str(path), "--out", str(out)])
+    captured = capsys.readouterr()
+    assert status == 0, captured.err
+    result = json.loads((out / "result.json").read_text())
+    assert result["status"] in ("solved", "optimal", "feasible", "simulated")
+    assert any(p.suffix == ".png" for p in out.iterdir())
+    assert path.stem in captured.out or result["problem"]["name"] in captured.out
+
+
+def test_analysis_result_keys(tmp_path):
+    out = tmp_path / "a"
+    assert main(["solve", str(PROBLEMS / "paper-two-mass.toml"), "--out", str(out),
+                 "--quiet"]) == 0
+    r = json.loads((out / "result.json").read_text())
+    for k in ("J_d", "J_b", "k_b", "c_b", "peak_hz", "peak_gain", "antiresonance_hz", "poles"):
+        assert k in r["two_mass"]
+    for k in ("f", "peak_hz", "peak_gain", "attenuation_db", "poles"):
+        assert k in r["closed_loop"]
+    assert r["chain"]["modes_hz"] == sorted(r["chain"]["modes_hz"])
+    assert len(r["chain"]["damping_ratios"]) == len(r["chain"]["modes_hz"])
+    assert abs(r["two_mass"]["peak_hz"] - 5.44) <= 0.01
+    assert r["closed_loop"]["attenuation_db"] > 0
+
+
+def test_console_script_help_and_version():
+    run = [sys.executable, "-m", "hevopt.cli"]
+    h = subprocess.run([*run, "--help"], capture_output=True, text=True, check=True)
+    assert "solve" in h.stdout and "validate" in h.stdout and "export" in h.stdout
+    v = subprocess.run([*run, "--version"], capture_output=True, text=True, check=True)
+    import hevopt
+
+    assert v.stdout.strip() == f"hevopt {hevopt.__version__}"
+
+
+def test_default_output_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["solve", str(PROBLEMS / "paper-two-mass.toml"), "--quiet", "--no-figures"]) == 0
+    assert (tmp_path / "results" / "paper-two-mass" / "result.json").is_file()
