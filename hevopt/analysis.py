@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
 from .models.driveline import (
     CHAIN_PARAMS,
     chain_matrices,
+    chain_model,
     two_mass_char_poly,
     two_mass_freq,
     two_mass_model,
@@ -23,6 +25,7 @@ from .params import TwoMassParams
 
 __all__ = [
     "ChainModes",
+    "chain_linearization",
     "Peak",
     "chain_modes",
     "gain_db",
@@ -206,3 +209,31 @@ def chain_modes(p: np.ndarray, *, carrier_held: bool = False) -> ChainModes:
     return ChainModes(freq_hz=tuple(float(x) for x in freq),
                       damped_freq_hz=tuple(wn_d), damping_ratios=tuple(zeta),
                       shapes=shapes, coordinates=coords, rigid_modes=n_rigid)
+
+
+@cache
+def _chain_jacobians():  # noqa: ANN202 - casadi.Function
+    import casadi as ca
+
+    f = chain_model()
+    x = ca.SX.sym("x", f.size1_in(0))
+    u = ca.SX.sym("u", f.size1_in(1))
+    p = ca.SX.sym("p", f.size1_in(2))
+    xdot, y, _ = f(x, u, p)
+    return ca.Function("chain_lin", [x, u, p],
+                       [ca.jacobian(xdot, x), ca.jacobian(xdot, u), ca.jacobian(y, x),
+                        ca.jacobian(y, u)], ["x", "u", "p"], ["A", "B", "C", "D"])
+
+
+def chain_linearization(p: np.ndarray, x0: np.ndarray | None = None,
+                        u0: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+    """``(A, B, C, D)`` of the chain at an operating point, by CasADi's exact Jacobians.
+
+    States, inputs and outputs are ``CHAIN_STATES``, ``CHAIN_INPUTS``, ``CHAIN_OUTPUTS`` of
+    :mod:`hevopt.models.driveline`. The chain is linear, so the point only matters for models
+    built on it with nonlinear terms; it defaults to rest.
+    """
+    f = _chain_jacobians()
+    x0 = np.zeros(f.size1_in(0)) if x0 is None else x0
+    u0 = np.zeros(f.size1_in(1)) if u0 is None else u0
+    return tuple(np.array(m, dtype=float) for m in f(x0, u0, p))

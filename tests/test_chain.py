@@ -60,3 +60,17 @@ def test_linear_model_matches_second_order_form(vehicle):
         xdot = np.array(f(x, u, p)[0]).ravel()
         acc = np.linalg.solve(m.M, m.F @ u - m.C @ wq - m.K @ q)
         assert np.allclose(xdot[4:], acc, rtol=1e-9, atol=1e-9)
+
+
+def test_linearization_eigenvalues_match_modes(vehicle):
+    from hevopt.analysis import chain_linearization
+
+    p = chain_param_vector(vehicle)
+    A, B, C, D = chain_linearization(p)
+    assert A.shape == (9, 9) and B.shape == (9, 4) and C.shape[0] == 6
+    lam = np.linalg.eigvals(A)
+    osc = lam[lam.imag > 1e-6]
+    modes = chain_modes(p)
+    for wd in modes.damped_freq_hz:
+        if wd > 0:
+            assert np.min(np.abs(osc.imag / (2 * np.pi) - wd)) < 1e-6
