@@ -7,10 +7,10 @@ import string
 from pathlib import Path
 
 import pytest
-from conftest import PROBLEMS
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from conftest import PROBLEMS
 from hevopt.cli import main
 
 VEHICLE = (PROBLEMS / "reference-vehicle.toml").read_text()

@@ -7,8 +7,8 @@ import subprocess
 import sys
 
 import pytest
-from conftest import PROBLEMS
 
+from conftest import PROBLEMS
 from hevopt.cli import main
 from hevopt.problem import is_problem_file
 

@@ -7,8 +7,8 @@ import re
 
 import numpy as np
 import pytest
-from conftest import PROBLEMS, ROOT
 
+from conftest import PROBLEMS, ROOT
 from hevopt.analysis import resonance_peak, two_mass_gain, two_mass_matrices, two_mass_poles
 from hevopt.models.driveline import two_mass_freq, two_mass_param_vector
 
