@@ -18,6 +18,8 @@ from .errors import ProblemError
 __all__ = ["Table", "read_toml"]
 
 _MISSING = object()
+MAX_MAGNITUDE = 1e12
+"""Largest magnitude accepted for any number in a problem or vehicle file."""
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
@@ -95,6 +97,9 @@ class Table:
         v = float(v)
         if not math.isfinite(v):
             raise self.error(name, v, "a finite number is expected")
+        if abs(v) > MAX_MAGNITUDE:
+            # No physical parameter here comes near; beyond this, products overflow.
+            raise self.error(name, v, f"a number of magnitude <= {MAX_MAGNITUDE:g} is expected")
         if positive and v <= 0:
             raise self.error(name, v, "a positive number is expected")
         if nonnegative and v < 0:

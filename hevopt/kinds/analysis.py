@@ -135,8 +135,13 @@ def solve(problem: Problem, *, progress: bool = False) -> AnalysisResult:
                   "attenuation_db": attenuation_db(pk.gain, cl.gain),
                   "poles": _poles(two_mass_poles(tm, spec.f)), "sweep": sweep}
     p = chain_param_vector(problem.vehicle)
-    free = chain_modes(p)
-    held = chain_modes(p, carrier_held=True)
+    try:
+        free = chain_modes(p)
+        held = chain_modes(p, carrier_held=True)
+    except np.linalg.LinAlgError as exc:
+        from ..errors import NoSolutionError
+
+        raise NoSolutionError(f"the torsional chain's modal analysis failed: {exc}") from None
     chain = {
         "modes_hz": list(free.freq_hz), "damping_ratios": list(free.damping_ratios),
         "damped_modes_hz": list(free.damped_freq_hz),

@@ -1,0 +1,540 @@
+"""``gains.json``: tuned controllers as data another runtime can run, with a versioned schema.
+
+A gains file holds, besides its provenance, the three things a runtime (for example generated
+C code) needs:
+
+``controller``
+    The measured signals ``y`` (name, units, sign), the commanded signals ``u`` and the
+    continuous-time gain ``u = gain @ y``. For the paper's relative-speed feedback, ``y`` is
+    ``w_rel = theta_d_dot - theta_b_dot`` at the differential (rad/s) and ``u`` is ``T_fb``, the
+    torque added at the differential (N m): ``T_fb = -f w_rel`` (Eqs. 31-32, ``T' = T - dT``).
+``discrete``
+    The difference equation to run every ``sample_time_s``, as a state-space system
+    ``u[k] = C x[k] + D y[k]``, ``x[k+1] = A x[k] + B y[k]`` (and, for one input and one output,
+    the same as a transfer function in ``z^-1``). The one period of computation delay the design
+    was checked with is part of it.
+``actuation``
+    How ``u`` becomes motor torques: ``[dT_MG1, dT_MG2] = to_motors @ u``. For a torque at the
+    differential this is the ring-gear equivalent ``T_r = T / eta`` (Eq. 36) split as a pure ring
+    torque (no generalised force on the carrier, so the engine side is left alone):
+    ``dT_MG1 = (1 - i02)/(i01 - i02) T_r``, ``dT_MG2 = -(1 - i01)/(i01 - i02) T_r``. The
+    engine-ripple split ``k1, k2`` of Eqs. (19)-(20) is carried along for the same runtime.
+
+The schema ships as ``hevopt/schemas/gains.schema.json``; :func:`validate_file` checks a file
+against it and then checks what a schema cannot (matrix shapes, the discrete controller's DC gain
+against the continuous gain, the actuation split against the gear ratios, the parameters' hash).
+:func:`load_gains` returns a frozen :class:`Gains`; ``Gains.to_dict()`` gives back exactly the
+file's data, so ``write_gains(p, load_gains(p))`` rewrites a file byte for byte.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import functools
+import hashlib
+import json
+import math
+import platform
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any
+
+from .errors import ProblemError
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "Actuation",
+    "Controller",
+    "Discrete",
+    "Gains",
+    "Generator",
+    "ModelInfo",
+    "ProblemInfo",
+    "RegionSpec",
+    "RequirementsInfo",
+    "RippleSplit",
+    "Signal",
+    "StateSpace",
+    "TransferFunction",
+    "Vertex",
+    "check_document",
+    "load_gains",
+    "parameters_digest",
+    "schema",
+    "utc_now",
+    "validate_file",
+    "versions",
+    "write_gains",
+]
+
+SCHEMA_VERSION = "1.0"
+"""Version of the gains format written by this hevopt (``schema_version`` in the file)."""
+
+Matrix = tuple[tuple[float, ...], ...]
+
+
+# ---------------------------------------------------------------------------------------------
+# the format as frozen dataclasses (field order = key order in the file)
+
+@dataclass(frozen=True)
+class Signal:
+    """A controller input or output: identifier, SI units, what it is, which way is positive."""
+
+    name: str
+    units: str
+    definition: str
+    sign: str
+
+
+@dataclass(frozen=True)
+class Generator:
+    """What wrote the file: ``hevopt`` and its version, and the versions of its dependencies."""
+
+    name: str
+    version: str
+    versions: Mapping[str, str]
+
+
+@dataclass(frozen=True)
+class ProblemInfo:
+    """The problem the gains were tuned for."""
+
+    name: str
+    file: str
+    kind: str
+    method: str
+    objective: str
+
+
+@dataclass(frozen=True)
+class Vertex:
+    """One parameter vertex of a robust design."""
+
+    label: str
+    parameters: Mapping[str, float]
+
+
+@dataclass(frozen=True)
+class ModelInfo:
+    """The design model, its parameters (SI) and their hash, and the vehicle's hash."""
+
+    name: str
+    vehicle: str
+    vehicle_digest: str
+    parameters: Mapping[str, float]
+    parameter_units: Mapping[str, str]
+    parameters_digest: str
+    vertices: tuple[Vertex, ...]
+
+
+@dataclass(frozen=True)
+class Controller:
+    """The continuous-time law ``u = gain @ y`` (``gain``: outputs x inputs)."""
+
+    type: str
+    law: str
+    inputs: tuple[Signal, ...]
+    outputs: tuple[Signal, ...]
+    gain: Matrix
+    gain_units: tuple[tuple[str, ...], ...]
+    f: float | None
+
+
+@dataclass(frozen=True)
+class RippleSplit:
+    """Engine-ripple compensation split, Eqs. (19)-(20): ``dT_MG1 = k1 dT_E``, ``dT_MG2 = k2 dT_E``."""
+
+    k1: float
+    k2: float
+    law: str
+
+
+@dataclass(frozen=True)
+class Actuation:
+    """From controller outputs to motor torque corrections: ``dT_motors = to_motors @ u``."""
+
+    output_location: str
+    motors: tuple[str, ...]
+    to_motors: Matrix
+    eta: float
+    ring_factor: float
+    motor_split_per_ring_torque: tuple[float, ...] | None
+    i01: float
+    i02: float
+    motor_torque_limits_nm: tuple[float, ...]
+    ripple_compensation: RippleSplit
+
+
+@dataclass(frozen=True)
+class StateSpace:
+    """Discrete controller ``u[k] = C x[k] + D y[k]``, ``x[k+1] = A x[k] + B y[k]``, ``x[0] = x0``."""
+
+    A: Matrix
+    B: Matrix
+    C: Matrix
+    D: Matrix
+    x0: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class TransferFunction:
+    """SISO difference equation in ``z^-1``: ``den(z^-1) u = num(z^-1) y``, ``den[0] = 1``."""
+
+    num: tuple[float, ...]
+    den: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Discrete:
+    """The controller as run at ``sample_time_s`` (s), with ``delay_samples`` of delay."""
+
+    sample_time_s: float
+    delay_samples: int
+    method: str
+    state_space: StateSpace
+    transfer_function: TransferFunction | None
+    difference_equation: str
+
+
+@dataclass(frozen=True)
+class RegionSpec:
+    """An s-plane region for the closed-loop poles (Chilali-Gahinet LMI regions).
+
+    ``type`` is ``"half-plane"`` (``Re s <= max_real_part``), ``"sector"`` (damping ratio
+    ``>= min_damping``) or ``"disk"`` (``|s - center| <= radius``); the other fields are ``None``.
+    """
+
+    type: str
+    max_real_part: float | None = None
+    min_damping: float | None = None
+    center: float | None = None
+    radius: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+
+
+@dataclass(frozen=True)
+class RequirementsInfo:
+    """What was asked: the requirement values (``None`` when not given) and their regions."""
+
+    max_overshoot: float | None
+    max_settling_time_s: float | None
+    min_damping: float | None
+    max_natural_hz: float | None
+    max_gain: float | None
+    regions: tuple[RegionSpec, ...]
+
+
+@dataclass(frozen=True)
+class Gains:
+    """A gains file (schema version :data:`SCHEMA_VERSION`) as a frozen dataclass.
+
+    ``achieved`` is a read-only mapping of what the design reached (at least
+    ``requirements_met``, ``poles``, ``min_damping``, ``settling_time_s`` and the discrete-time
+    ``discrete_requirements_met``, ``discrete_poles_z``, ``discrete_poles_s``; complex numbers
+    as ``[re, im]``).
+    """
+
+    schema_version: str
+    format: str
+    created_utc: str
+    generator: Generator
+    problem: ProblemInfo
+    model: ModelInfo
+    controller: Controller
+    actuation: Actuation
+    discrete: Discrete
+    requirements: RequirementsInfo
+    achieved: Mapping[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON data, exactly what :func:`write_gains` writes."""
+        return _thaw(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Gains:
+        """Build from JSON data; call :func:`check_document` first for a validated file."""
+        return _build(cls, data)
+
+
+# ---------------------------------------------------------------------------------------------
+# generic conversion between the dataclasses and JSON data
+
+def _freeze(v: Any) -> Any:
+    if isinstance(v, Mapping):
+        return types.MappingProxyType({str(k): _freeze(x) for k, x in v.items()})
+    if isinstance(v, list | tuple):
+        return tuple(_freeze(x) for x in v)
+    return v
+
+
+def _thaw(v: Any) -> Any:
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        if isinstance(v, RegionSpec):
+            return v.to_dict()
+        return {f.name: _thaw(getattr(v, f.name)) for f in dataclasses.fields(v)}
+    if isinstance(v, Mapping):
+        return {k: _thaw(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_thaw(x) for x in v]
+    return v
+
+
+@functools.cache
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _convert(tp: Any, v: Any) -> Any:
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        if v is None:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return _convert(inner[0], v)
+    if dataclasses.is_dataclass(tp):
+        return _build(tp, v)
+    if origin is tuple:
+        item = args[0]
+        return tuple(_convert(item, x) for x in v)
+    if origin is Mapping or tp is Mapping:
+        return _freeze(v)
+    if tp is float:
+        return float(v)
+    if tp is int:
+        return int(v)
+    return v
+
+
+def _build(cls: type, data: Mapping[str, Any]) -> Any:
+    hints = _hints(cls)
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        if f.name in data:
+            kwargs[f.name] = _convert(hints[f.name], data[f.name])
+    return cls(**kwargs)
+
+
+# ---------------------------------------------------------------------------------------------
+# schema and validation
+
+@functools.cache
+def schema() -> dict[str, Any]:
+    """The JSON Schema of gains files shipped with the package (``schemas/gains.schema.json``)."""
+    text = (resources.files("hevopt") / "schemas" / "gains.schema.json").read_text("utf-8")
+    return json.loads(text)
+
+
+def _path(parts: Any) -> str:
+    out = ""
+    for p in parts:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out or "<document>"
+
+
+def _shape(m: Any) -> tuple[int, int]:
+    rows = len(m)
+    cols = {len(r) for r in m}
+    if len(cols) > 1:
+        return rows, -1
+    return rows, (cols.pop() if cols else 0)
+
+
+def parameters_digest(parameters: Mapping[str, float]) -> str:
+    """SHA-256 of a parameter mapping (sorted keys, compact separators), as stored in files."""
+    text = json.dumps(dict(parameters), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _close(a: float, b: float, rtol: float = 1e-9, atol: float = 1e-12) -> bool:
+    return abs(a - b) <= atol + rtol * max(abs(a), abs(b))
+
+
+def check_document(doc: Any, file: str | Path = "<gains>") -> None:
+    """Validate gains data against the schema, then check what the schema cannot express.
+
+    Raises
+    ------
+    ProblemError
+        Naming the file, the JSON path of the first offending value, the value and what is
+        allowed.
+    """
+    import jsonschema
+
+    validator = jsonschema.Draft202012Validator(schema())
+    err = jsonschema.exceptions.best_match(validator.iter_errors(doc))
+    if err is not None:
+        raise ProblemError(file, _path(err.absolute_path), err.instance,
+                           f"schema {SCHEMA_VERSION}: {err.message}")
+
+    def bad(key: str, value: Any, allowed: str) -> ProblemError:
+        return ProblemError(file, key, value, allowed)
+
+    ctl, dis, act, mod = doc["controller"], doc["discrete"], doc["actuation"], doc["model"]
+    n_in, n_out = len(ctl["inputs"]), len(ctl["outputs"])
+    names = [s["name"] for s in ctl["inputs"] + ctl["outputs"]]
+    if len(set(names)) != len(names):
+        raise bad("controller.inputs", names, "signal names must be unique")
+    if _shape(ctl["gain"]) != (n_out, n_in):
+        raise bad("controller.gain", ctl["gain"], f"a {n_out} x {n_in} matrix (outputs x inputs)")
+    if _shape(ctl["gain_units"]) != (n_out, n_in):
+        raise bad("controller.gain_units", ctl["gain_units"], f"a {n_out} x {n_in} table")
+    if ctl["type"] == "relative-speed-feedback":
+        f = ctl["f"]
+        if f is None or (n_in, n_out) != (1, 1) or not _close(ctl["gain"][0][0], -f):
+            raise bad("controller.f", f, "relative-speed feedback has one input, one output "
+                                         "and gain [[-f]]")
+    ss = dis["state_space"]
+    n = len(ss["A"])
+    for key, shape in (("A", (n, n)), ("B", (n, n_in)), ("C", (n_out, n)), ("D", (n_out, n_in))):
+        got = _shape(ss[key])
+        ok = got == shape or (0 in shape and got[0] == shape[0] and got[1] in (0, -1))
+        if n == 0 and key == "B":
+            ok = got[0] == 0
+        if not ok:
+            raise bad(f"discrete.state_space.{key}", ss[key],
+                      f"a {shape[0]} x {shape[1]} matrix ({n} controller states, "
+                      f"{n_in} inputs, {n_out} outputs)")
+    if len(ss["x0"]) != n:
+        raise bad("discrete.state_space.x0", ss["x0"], f"{n} initial states")
+    # The discrete controller must have the continuous gain as its DC gain.
+    import numpy as np
+
+    A = np.array(ss["A"], dtype=float).reshape(n, n)
+    B = np.array(ss["B"], dtype=float).reshape(n, n_in)
+    C = np.array(ss["C"], dtype=float).reshape(n_out, n)
+    D = np.array(ss["D"], dtype=float).reshape(n_out, n_in)
+    try:
+        dc = D + C @ np.linalg.solve(np.eye(n) - A, B) if n else D
+    except np.linalg.LinAlgError:
+        raise bad("discrete.state_space.A", ss["A"], "I - A must be invertible") from None
+    K = np.array(ctl["gain"], dtype=float)
+    if not np.allclose(dc, K, rtol=1e-9, atol=1e-12 * max(1.0, float(np.abs(K).max()))):
+        raise bad("discrete.state_space", dc.tolist(),
+                  f"the DC gain D + C (I - A)^-1 B must equal controller.gain {K.tolist()}")
+    tf = dis["transfer_function"]
+    if tf is not None:
+        if (n_in, n_out) != (1, 1):
+            raise bad("discrete.transfer_function", tf, "null for more than one input or output")
+        if tf["den"][0] != 1.0:
+            raise bad("discrete.transfer_function.den", tf["den"], "den[0] = 1 (normalised)")
+        if not _close(sum(tf["num"]) / sum(tf["den"]), K[0, 0]):
+            raise bad("discrete.transfer_function", tf,
+                      f"its DC gain must equal controller.gain {K.tolist()}")
+    # Actuation: shapes and consistency with the gear ratios.
+    n_mot = len(act["motors"])
+    if _shape(act["to_motors"]) != (n_mot, n_out):
+        raise bad("actuation.to_motors", act["to_motors"], f"a {n_mot} x {n_out} matrix")
+    if len(act["motor_torque_limits_nm"]) != n_mot:
+        raise bad("actuation.motor_torque_limits_nm", act["motor_torque_limits_nm"],
+                  f"{n_mot} limits, one per motor")
+    if not _close(act["ring_factor"], 1.0 / act["eta"]):
+        raise bad("actuation.ring_factor", act["ring_factor"], "1/eta (Eq. 36)")
+    i01, i02 = act["i01"], act["i02"]
+    if i01 == i02:
+        raise bad("actuation.i02", i02, "a ratio different from i01")
+    split = act["motor_split_per_ring_torque"]
+    if act["output_location"] == "differential":
+        want = [(1 - i02) / (i01 - i02), -(1 - i01) / (i01 - i02)]
+        if split is None or n_mot != 2 or not all(map(_close, split, want)):
+            raise bad("actuation.motor_split_per_ring_torque", split,
+                      f"the pure ring-torque split {want} of i01, i02")
+        for r in range(2):
+            for c in range(n_out):
+                if not _close(act["to_motors"][r][c], want[r] * act["ring_factor"]):
+                    raise bad(f"actuation.to_motors[{r}][{c}]", act["to_motors"][r][c],
+                              "split x ring_factor for a torque at the differential")
+    rc = act["ripple_compensation"]
+    if not (_close(rc["k1"], i02 / (i01 - i02)) and _close(rc["k2"], -i01 / (i01 - i02))):
+        raise bad("actuation.ripple_compensation", rc,
+                  "k1 = i02/(i01 - i02), k2 = -i01/(i01 - i02) of i01, i02")
+    if parameters_digest(mod["parameters"]) != mod["parameters_digest"]:
+        raise bad("model.parameters_digest", mod["parameters_digest"],
+                  "the SHA-256 of model.parameters (they were changed after writing)")
+    for key, ok in (("poles", True), ("discrete_poles_z", True), ("discrete_poles_s", True)):
+        vals = doc["achieved"][key]
+        if ok and not all(all(isinstance(x, int | float) and math.isfinite(x) for x in p)
+                          for p in vals):
+            raise bad(f"achieved.{key}", vals, "finite [re, im] pairs")
+
+
+def validate_file(path: str | Path) -> dict[str, Any]:
+    """Read a gains file and validate it; returns its data.
+
+    Raises
+    ------
+    ProblemError
+        For an unreadable file, invalid JSON, a schema violation or an inconsistency, naming the
+        file, the key, the value and what is allowed.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ProblemError(p, None, str(p), f"cannot read the file ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise ProblemError(p, None, "<bytes>", "a UTF-8 JSON file is expected") from None
+    try:
+        doc = json.loads(text, parse_constant=_reject_constant)
+    except json.JSONDecodeError as exc:
+        raise ProblemError(p, None, exc.msg, f"valid JSON is expected (line {exc.lineno})"
+                           ) from None
+    except ValueError as exc:
+        raise ProblemError(p, None, str(exc), "finite numbers are expected") from None
+    if isinstance(doc, dict) and isinstance(doc.get("schema_version"), str):
+        major = doc["schema_version"].split(".")[0]
+        if major != SCHEMA_VERSION.split(".")[0]:
+            raise ProblemError(p, "schema_version", doc["schema_version"],
+                               f"this hevopt reads schema version {SCHEMA_VERSION}")
+    check_document(doc, p)
+    return doc
+
+
+def _reject_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a number")
+
+
+def load_gains(path: str | Path) -> Gains:
+    """Read, validate and return a gains file as a frozen :class:`Gains`.
+
+    ``load_gains(p).to_dict()`` equals the file's JSON data.
+    """
+    return Gains.from_dict(validate_file(path))
+
+
+def write_gains(path: str | Path, gains: Gains | Mapping[str, Any]) -> Path:
+    """Validate and write a gains file atomically; returns its path."""
+    from .results import write_json
+
+    doc = gains.to_dict() if isinstance(gains, Gains) else _thaw(gains)
+    check_document(doc, path)
+    return write_json(path, doc)
+
+
+# ---------------------------------------------------------------------------------------------
+# provenance helpers
+
+def utc_now() -> str:
+    """The current time in UTC as ``YYYY-MM-DDTHH:MM:SS.ffffffZ``."""
+    return _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+
+
+def versions(*packages: str) -> dict[str, str]:
+    """Versions of python, hevopt, casadi, numpy and ``packages`` (read from metadata)."""
+    from . import __version__
+
+    out = {"python": platform.python_version(), "hevopt": __version__}
+    for name in ("casadi", "numpy", *packages):
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "not installed"
+    return out

@@ -1,0 +1,444 @@
+"""``kind = "event"`` (one event) and ``kind = "compare"`` (several events and strategies).
+
+Both simulate engine start and/or stop events on the torsional plant under control strategies
+(:mod:`hevopt.strategies`) and compare the metrics of :mod:`hevopt.metrics`; ``compare`` adds
+the robustness study (the same controllers on perturbed plants) and the paper's figures.
+
+Tables::
+
+    kind = "compare"                      # or "event" with  event = "start"
+    events = ["start", "stop"]            # compare only
+    strategies = ["uncontrolled", "compensation", "compensation_feedback"]
+
+    [cruise]                              # the car in electric mode
+    speed_kmh = 30.0
+    rolling_resistance = 0.010            # -
+    drag_area_m2 = 0.60                   # C_d A
+    air_density_kg_m3 = 1.2
+
+    [controller]
+    control_period_s = 0.001              # 1 kHz, zero-order hold
+    delay_periods = 1                     # one period from measurement to motor command
+    speed_loop_hz = 0.5                   # engine-speed tracking loop (0 = off)
+    speed_loop_damping = 1.0
+    lead_compensation = false             # optional
+
+    [simulation]                          # optional
+    substeps = 2                          # RK4 steps per control period
+
+    [start]                               # one table per simulated event
+    ramp_time_s = 1.0
+    profile = "cubic"                     # linear | cubic | quintic
+    pre_time_s = 0.1
+    duration_s = 1.5
+    fire_delay_s = 0.05
+    fire_ramp_s = 0.1
+    rest_crank_deg = 90.0
+
+    [strategy.compensation_feedback]      # a strategy's options
+    gain_f = 150.0                        # or  gains = "gains.json"
+
+    [robustness]                          # optional (compare)
+    ripple_scale = [0.8, 1.2]
+    crank_error_deg = [5.0]
+    k_b_scale = [0.8, 1.2]                # k_Ds and k_Ti together
+    mass_scale = [0.85, 1.15]
+
+    [paper]                               # optional: the paper's peak |a_x| to print beside ours
+    source = "..."
+    start = { uncontrolled = 1.2, compensation = 0.7, compensation_feedback = 0.4 }
+
+Outputs: ``result.json`` (``events.<event>.<strategy>.<metric>``, ``robustness``, ``paper``),
+``timeseries.npz`` (see :func:`write_timeseries`) and figures.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..config import Table
+from ..metrics import METRIC_UNITS, EventMetrics, wd_filter
+from ..problem import Problem, ProblemContext
+from ..results import atomic_write, save_figure, write_json
+from ..simulate import EVENTS, PROFILES, EventRun, EventSpec, PlantPerturbation
+from ..strategies import known_strategies, strategy_kind
+
+__all__ = [
+    "EventProblemSpec",
+    "EventResult",
+    "TIMESERIES_SIGNALS",
+    "parse",
+    "solve",
+    "summary",
+    "write_outputs",
+    "write_timeseries",
+]
+
+KMH = 1 / 3.6
+
+
+@dataclass(frozen=True)
+class EventProblemSpec:
+    """A parsed event or compare problem.
+
+    Attributes
+    ----------
+    events
+        Event specs by name, in the file's order.
+    strategies
+        Strategy names, in the file's order; ``strategy_options`` holds each one's parsed
+        options (``None`` when it has none).
+    perturbations
+        Plants of the robustness study (empty for none).
+    paper
+        The paper's peak |a_x| (m/s^2) by event and strategy, and its source.
+    """
+
+    events: Mapping[str, EventSpec]
+    strategies: tuple[str, ...]
+    strategy_options: Mapping[str, Any]
+    perturbations: tuple[PlantPerturbation, ...]
+    paper: Mapping[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"events": dict(self.events), "strategies": list(self.strategies),
+                "robustness": [p.to_dict() for p in self.perturbations],
+                "paper": dict(self.paper)}
+
+
+def _event_spec(t: Table, name: str, cruise: dict[str, float], ctrl: dict[str, Any],
+                substeps: int) -> EventSpec:
+    spec = EventSpec(
+        event=name,
+        ramp_time_s=t.number("ramp_time_s", positive=True),
+        profile=t.string("profile", choices=PROFILES),
+        pre_time_s=t.number("pre_time_s", nonnegative=True),
+        duration_s=t.number("duration_s", positive=True),
+        fire_delay_s=t.number("fire_delay_s", 0.0, nonnegative=True) if name == "start"
+        else 0.0,
+        fire_ramp_s=t.number("fire_ramp_s", positive=True),
+        rest_crank_rad=math.radians(t.number("rest_crank_deg", lo=-720.0, hi=720.0)),
+        substeps=substeps, **cruise, **ctrl)
+    if spec.duration_s < spec.ramp_time_s:
+        raise t.error("duration_s", spec.duration_s,
+                      f"at least the ramp time ({spec.ramp_time_s:g} s) is expected")
+    if spec.samples > 200_000:
+        raise t.error("duration_s", spec.duration_s, "at most 200,000 control periods in all")
+    t.done()
+    return spec
+
+
+def _perturbations(t: Table | None) -> tuple[PlantPerturbation, ...]:
+    if t is None:
+        return ()
+    out: list[PlantPerturbation] = []
+
+    def pct(x: float) -> str:
+        return f"{(x - 1) * 100:+.0f}%"
+
+    for x in t.numbers("ripple_scale", (), positive=True):
+        out.append(PlantPerturbation(f"ripple{pct(x)}", ripple_scale=x))
+    for d in t.numbers("crank_error_deg", ()):
+        out.append(PlantPerturbation(f"crank{d:+g}deg", crank_error_rad=math.radians(d)))
+    for x in t.numbers("k_b_scale", (), positive=True):
+        out.append(PlantPerturbation(f"k_b{pct(x)}", k_b_scale=x))
+    for x in t.numbers("mass_scale", (), positive=True):
+        out.append(PlantPerturbation(f"mass{pct(x)}", mass_scale=x))
+    t.done()
+    return tuple(out)
+
+
+def _paper(t: Table | None) -> dict[str, Any]:
+    if t is None:
+        return {}
+    out: dict[str, Any] = {"source": t.string("source", ""), "metric": "peak_abs_accel"}
+    for ev in EVENTS:
+        sub = t.table(ev, None)
+        if sub is None:
+            continue
+        vals = {k: sub.number(k, positive=True) for k in list(sub.data)}
+        unknown = [k for k in vals if k not in known_strategies()]
+        if unknown:
+            raise sub.error(unknown[0], vals[unknown[0]],
+                            "a strategy name is expected: " + ", ".join(known_strategies()))
+        sub.done()
+        out[ev] = vals
+    t.done()
+    return out
+
+
+def parse(t: Table, ctx: ProblemContext) -> EventProblemSpec:
+    """Validate an ``event`` or ``compare`` problem's tables."""
+    if ctx.kind == "event":
+        events = (t.string("event", choices=EVENTS),)
+    else:
+        events = t.strings("events", choices=EVENTS)
+        if not events:
+            raise t.error("events", [], "at least one of 'start', 'stop' is expected")
+        if len(set(events)) != len(events):
+            raise t.error("events", list(events), "each event once")
+    names = t.strings("strategies")
+    if not names:
+        raise t.error("strategies", [], "at least one strategy is expected")
+    if len(set(names)) != len(names):
+        raise t.error("strategies", list(names), "each strategy once")
+    kinds = {n: strategy_kind(n, ctx.file, "strategies") for n in names}
+    st = t.table("strategy", None)
+    options: dict[str, Any] = {}
+    for n in names:
+        sub = st.table(n, None) if st is not None else None
+        options[n] = kinds[n].parse(sub, ctx)
+    if st is not None:
+        st.done()
+    cr = t.table("cruise")
+    assert cr is not None
+    cruise = dict(speed_m_s=cr.number("speed_kmh", positive=True) * KMH,
+                  rolling_resistance=cr.number("rolling_resistance", nonnegative=True),
+                  drag_area_m2=cr.number("drag_area_m2", nonnegative=True),
+                  air_density_kg_m3=cr.number("air_density_kg_m3", positive=True))
+    cr.done()
+    c = t.table("controller")
+    assert c is not None
+    ctrl = dict(control_period_s=c.number("control_period_s", lo=1e-5, hi=0.02),
+                delay_periods=c.integer("delay_periods", lo=0, hi=1),
+                speed_loop_hz=c.number("speed_loop_hz", nonnegative=True, hi=50.0),
+                speed_loop_damping=c.number("speed_loop_damping", positive=True),
+                lead_compensation=c.boolean("lead_compensation", False))
+    c.done()
+    sim = t.table("simulation", None)
+    substeps = 2
+    if sim is not None:
+        substeps = sim.integer("substeps", 2, lo=1, hi=64)
+        sim.done()
+    specs: dict[str, EventSpec] = {}
+    for ev in events:
+        et = t.table(ev, None)
+        if et is None:
+            raise t.error(ev, "<missing>", f"a table [{ev}] describing the {ev} event is needed")
+        specs[ev] = _event_spec(et, ev, cruise, ctrl, substeps)
+    for other in EVENTS:
+        if other not in events and t.has(other):
+            raise t.error(other, t.raw(other), f"the problem does not simulate '{other}'")
+    rob = t.table("robustness", None)
+    if ctx.kind == "event" and rob is not None:
+        raise t.error("robustness", t.raw("robustness"), "robustness needs kind = \"compare\"")
+    perturbations = _perturbations(rob)
+    paper = _paper(t.table("paper", None))
+    return EventProblemSpec(events=specs, strategies=tuple(names), strategy_options=options,
+                            perturbations=perturbations, paper=paper)
+
+
+@dataclass(frozen=True)
+class EventResult:
+    """Result of an event or compare problem; ``to_dict()`` is what ``result.json`` holds.
+
+    Attributes
+    ----------
+    runs
+        Nominal runs by event and strategy (with their time series).
+    robustness
+        Metrics by event, strategy and perturbation label (``nominal`` included).
+    """
+
+    problem: Problem
+    status: str
+    runs: Mapping[str, Mapping[str, EventRun]]
+    robustness: Mapping[str, Mapping[str, Mapping[str, EventMetrics]]]
+    paper: Mapping[str, Any]
+    stats: Mapping[str, Any] = field(default_factory=dict)
+
+    def metrics(self, event: str, strategy: str) -> EventMetrics:
+        return self.runs[event][strategy].metrics
+
+    def comparison(self) -> dict[str, Any]:
+        """Peak |a_x| beside the paper's, and each strategy's ratio to uncontrolled."""
+        out: dict[str, Any] = {}
+        for ev, by in self.runs.items():
+            paper = self.paper.get(ev, {})
+            base = by["uncontrolled"].metrics.peak_abs_accel if "uncontrolled" in by else None
+            pbase = paper.get("uncontrolled")
+            rows = {}
+            for name, run in by.items():
+                ours = run.metrics.peak_abs_accel
+                theirs = paper.get(name)
+                rows[name] = {
+                    "peak_abs_accel": ours, "paper": theirs,
+                    "ratio_to_uncontrolled": ours / base if base else None,
+                    "paper_ratio_to_uncontrolled": (theirs / pbase
+                                                    if theirs is not None and pbase else None),
+                }
+            out[ev] = rows
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        events = {ev: {name: run.metrics.to_dict() for name, run in by.items()}
+                  for ev, by in self.runs.items()}
+        strategies = {}
+        runs = {}
+        for ev, by in self.runs.items():
+            runs[ev] = {name: {"stats": dict(run.stats)} for name, run in by.items()}
+            for name, run in by.items():
+                strategies[name] = run.strategy.to_dict()
+        rob = {ev: {name: {label: m.to_dict() for label, m in by_label.items()}
+                    for name, by_label in by.items()} for ev, by in self.robustness.items()}
+        return {"kind": self.problem.kind, "status": self.status,
+                "problem": self.problem.to_dict(), "metric_units": dict(METRIC_UNITS),
+                "events": events, "paper": dict(self.paper), "comparison": self.comparison(),
+                "robustness": rob, "strategies": strategies, "runs": runs,
+                "timeseries": {"file": "timeseries.npz", "signals": list(TIMESERIES_SIGNALS),
+                               "key": "<event>.<strategy>.<signal>; time in <event>.t_s"},
+                "stats": dict(self.stats)}
+
+
+def solve(problem: Problem, *, progress: bool = False) -> EventResult:
+    """Simulate every event under every strategy, then the robustness study."""
+    from ..simulate import NOMINAL, event_setup, run_event
+
+    spec: EventProblemSpec = problem.spec
+    t0 = time.perf_counter()
+    runs: dict[str, dict[str, EventRun]] = {}
+    robustness: dict[str, dict[str, dict[str, EventMetrics]]] = {}
+    sims = 0
+    sim_wall = 0.0
+    sim_time = 0.0
+    for ev, es in spec.events.items():
+        setup = event_setup(es, problem.vehicle)
+        runs[ev] = {}
+        robustness[ev] = {}
+        for name in spec.strategies:
+            kind = strategy_kind(name, problem.file)
+            strategy = kind.build(spec.strategy_options[name], setup)
+            run = run_event(setup, strategy, NOMINAL)
+            runs[ev][name] = run
+            by_label = {"nominal": run.metrics}
+            sims += 1
+            sim_wall += run.stats["wall_time_s"]
+            sim_time += run.stats["simulated_time_s"]
+            for pert in spec.perturbations:
+                r = run_event(setup, strategy, pert)
+                by_label[pert.label] = r.metrics
+                sims += 1
+                sim_wall += r.stats["wall_time_s"]
+                sim_time += r.stats["simulated_time_s"]
+            robustness[ev][name] = by_label
+            if progress:
+                m = run.metrics
+                print(f"  {ev:5s} {name:22s} peak |a_x| {m.peak_abs_accel:.3f} m/s^2",
+                      flush=True)
+    stats = {"wall_time_s": time.perf_counter() - t0, "simulations": sims,
+             "simulation_wall_time_s": sim_wall, "simulated_time_s": sim_time,
+             "real_time_factor": sim_time / sim_wall if sim_wall > 0 else None}
+    return EventResult(problem=problem, status="simulated", runs=runs, robustness=robustness,
+                       paper=spec.paper, stats=stats)
+
+
+TIMESERIES_SIGNALS: Mapping[str, str] = {
+    "a_x": "m/s^2", "a_w": "m/s^2", "jerk": "m/s^3", "w_e": "rad/s", "w_ref": "rad/s",
+    "w_pc": "rad/s", "w_mg1": "rad/s", "w_mg2": "rad/s", "theta_e": "rad",
+    "T_shaft": "N m", "T_eng": "N m", "dT_eng": "N m", "T_mg1": "N m", "T_mg2": "N m",
+    "T1_ref": "N m", "T2_ref": "N m", "T1_comp": "N m", "T2_comp": "N m", "T1_fb": "N m",
+    "T2_fb": "N m", "T1_cmd": "N m", "T2_cmd": "N m", "P_mg1": "W", "P_mg2": "W", "fired": "-",
+}
+"""Signals saved in ``timeseries.npz`` and their units."""
+
+
+def write_timeseries(result: EventResult, path: Path) -> Path:
+    """Save the nominal runs' time series as a compressed NPZ.
+
+    Keys: ``<event>.t_s`` (s from the event's start, 1 kHz samples) and
+    ``<event>.<strategy>.<signal>`` for each signal of :data:`TIMESERIES_SIGNALS`
+    (``a_w`` is the ISO 2631-1 W_d-weighted acceleration), plus ``meta``, a JSON string with
+    the units and the problem's name.
+    """
+    arrays: dict[str, np.ndarray] = {}
+    for ev, by in result.runs.items():
+        first = next(iter(by.values()))
+        arrays[f"{ev}.t_s"] = first.t_s
+        dt = float(first.t_s[1] - first.t_s[0])
+        for name, run in by.items():
+            for sig in TIMESERIES_SIGNALS:
+                if sig == "a_w":
+                    a = run.signals["a_x"]
+                    val = wd_filter(a - a[0], 1.0 / dt)
+                else:
+                    val = run.signals[sig]
+                arrays[f"{ev}.{name}.{sig}"] = np.asarray(val, dtype=float)
+    meta = {"problem": result.problem.name, "units": dict(TIMESERIES_SIGNALS),
+            "key": "<event>.<strategy>.<signal>; time in <event>.t_s (s from the event start)"}
+    arrays["meta"] = np.array(json.dumps(meta))
+
+    def writer(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+
+    return atomic_write(path, writer)
+
+
+def write_outputs(result: EventResult, out: Path, *, figures: bool = True) -> list[Path]:
+    out = Path(out)
+    written = [write_json(out / "result.json", result),
+               write_timeseries(result, out / "timeseries.npz")]
+    if figures:
+        from ..plots.events import event_figure, robustness_figure, torque_figure
+
+        for ev in result.runs:
+            written.append(save_figure(event_figure(result, ev), out / f"event_{ev}.png"))
+            written.append(save_figure(torque_figure(result, ev), out / f"torques_{ev}.png"))
+        if any(len(next(iter(by.values()))) > 1 for by in result.robustness.values()):
+            written.append(save_figure(robustness_figure(result), out / "robustness.png"))
+    return written
+
+
+def _fmt(x: float | None, spec: str) -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def summary(result: EventResult) -> str:
+    """The metrics table (and the robustness table for a comparison)."""
+    st = result.stats
+    lines = [f"{result.problem.name}: {result.problem.kind}, {result.status} "
+             f"({st['simulations']} simulations in {st['wall_time_s']:.1f} s, "
+             f"{st['real_time_factor']:.0f}x real time)"]
+    head = (f"  {'event':5s} {'strategy':22s} {'peak|a_x|':>9s} {'paper':>5s} {'p2p':>5s} "
+            f"{'rms':>5s} {'VDV':>5s} {'jerk':>5s} {'time':>5s} {'T_shaft':>7s} "
+            f"{'P_MG1':>5s} {'P_MG2':>5s} {'E_MG1':>6s} {'E_MG2':>6s}")
+    units = (f"  {'':5s} {'':22s} {'m/s^2':>9s} {'m/s^2':>5s} {'m/s^2':>5s} {'m/s^2':>5s} "
+             f"{'m/s^1.75':>5s} {'m/s^3':>5s} {'s':>5s} {'N m':>7s} {'kW':>5s} {'kW':>5s} "
+             f"{'kJ':>6s} {'kJ':>6s}")
+    lines += [head, units]
+    for ev, by in result.runs.items():
+        paper = result.paper.get(ev, {})
+        for name, run in by.items():
+            m = run.metrics
+            lines.append(
+                f"  {ev:5s} {name:22s} {m.peak_abs_accel:9.3f} {_fmt(paper.get(name), '5.2f')} "
+                f"{m.p2p_accel:5.2f} {m.rms_accel:5.3f} {m.vdv:5.3f} {m.peak_jerk:5.1f} "
+                f"{_fmt(m.duration_s, '5.2f')} {m.peak_shaft_torque:7.0f} "
+                f"{m.mg1_peak_power_w / 1e3:5.1f} {m.mg2_peak_power_w / 1e3:5.1f} "
+                f"{m.mg1_energy_j / 1e3:6.2f} {m.mg2_energy_j / 1e3:6.2f}")
+    labels: list[str] = []
+    for by in result.robustness.values():
+        for by_label in by.values():
+            for label in by_label:
+                if label not in labels:
+                    labels.append(label)
+    if len(labels) > 1:
+        lines.append("  robustness, peak |a_x| (m/s^2); controllers designed on the nominal "
+                     "plant:")
+        lines.append(f"  {'event':5s} {'strategy':22s} " + " ".join(f"{lb:>10s}"
+                                                                 for lb in labels))
+        for ev, by in result.robustness.items():
+            for name, by_label in by.items():
+                cells = " ".join(f"{by_label[lb].peak_abs_accel:10.3f}" if lb in by_label
+                                 else f"{'-':>10s}" for lb in labels)
+                lines.append(f"  {ev:5s} {name:22s} {cells}")
+    return "\n".join(lines)
+

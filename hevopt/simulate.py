@@ -1,0 +1,664 @@
+"""Engine start and stop events on the torsional plant, under any :class:`Strategy`.
+
+The events
+----------
+``start``
+    The car cruises in electric mode at ``speed`` with the engine at rest at ``rest_crank``;
+    from ``t = 0`` the motors crank the engine along a planned speed profile to idle in
+    ``ramp_time``, the engine fires ``fire_delay`` after reaching idle (combustion builds up over
+    ``fire_ramp``) and then idles.
+``stop``
+    The engine idles (fired) while the car cruises; at ``t = 0`` the fuel is cut (combustion dies
+    over ``fire_ramp``) and the motors run the engine down to rest along a planned profile in
+    ``ramp_time``, through the region near 400 rpm; the carrier is then held at rest.
+
+Both start ``pre_time`` before ``t = 0`` (steady cruise or idle, so the idle vibration has
+settled) and end ``duration`` after it. Metrics are taken over ``t >= 0``.
+
+The controller
+--------------
+It samples the plant every ``control_period`` (1 kHz) and its command reaches the motors one
+period later (zero-order hold, ``delay_periods = 1``), where a first-order lag (the plant's
+``tau_mg1_s``, ``tau_mg2_s``) turns it into torque. In every strategy it holds the wheel torque
+with the steady references of Eqs. (17)-(18): the rigid gear set's inverse dynamics
+(:func:`hevopt.models.gearset.ripple_compensation`) for the planned carrier acceleration, no
+ring acceleration (steady cruise), the controller's steady engine torque at the measured speed
+(Eq. 16) and the road load reflected to the ring. The controller's gear-set model lumps the
+engine's inertia with the carrier's (a rigid damper) and the reducer's with the ring's, so the
+references include the inertial reaction of the planned speed ramp. A slow engine-speed loop
+(a PI on the carrier speed, ``speed_loop_hz``) adds a carrier torque, split between the motors
+as a pure carrier torque (no static torque on the ring, the split of the ripple compensation);
+it keeps the engine on its profile when the plant differs from the model, and its integral
+(the crank-angle error) makes the stop end at the planned rest angle. Then the
+strategy adds the ripple compensation (Eqs. 19-20) and/or the transfer-path feedback
+(Eqs. 31-36), or replaces the references by its feedforward table. The command is limited to
+each motor's torque rate, torque and power envelope and speed limit at the measured speed.
+
+Simulation
+----------
+One controller period is one CasADi function: measure, compute the command, integrate the plant
+over the period with ``substeps`` classic Runge-Kutta (RK4) steps under the held command. It is
+chained over the event with ``mapaccum``, so a whole event is one call into CasADi's virtual
+machine (:func:`event_simulator`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from functools import cache, lru_cache
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .errors import NoSolutionError
+from .metrics import EventMetrics, event_metrics
+from .models.engine import ENGINE_PARAMS, engine_param_vector, engine_torque
+from .models.gearset import (
+    gearset_inverse_dynamics,
+    gearset_mass_matrix,
+    ripple_compensation,
+    ripple_split,
+)
+from .params import VehicleParams
+from .plant import (
+    PLANT_OUTPUTS,
+    PLANT_PARAMS,
+    PLANT_STATES,
+    event_plant,
+    plant_param_vector,
+)
+from .strategies import Strategy
+
+__all__ = [
+    "CONTROLLER_LOG",
+    "CTRL_PARAMS",
+    "EVENTS",
+    "GRAVITY_M_S2",
+    "LOG_NAMES",
+    "NOMINAL",
+    "PROFILES",
+    "SCHEDULE",
+    "EventRun",
+    "EventSetup",
+    "EventSpec",
+    "PlantPerturbation",
+    "controller_param_vector",
+    "event_controller",
+    "event_setup",
+    "event_simulator",
+    "initial_crank_angle",
+    "initial_state",
+    "rk4_step",
+    "road_load_nm",
+    "run_event",
+    "simulate_arrays",
+    "speed_profile",
+    "with_spec",
+]
+
+EVENTS = ("start", "stop")
+PROFILES = ("linear", "cubic", "quintic")
+GRAVITY_M_S2 = 9.80665
+"""Standard gravity (m/s^2, CGPM 1901)."""
+
+
+@dataclass(frozen=True)
+class EventSpec:
+    """One start or stop event (SI units).
+
+    Attributes
+    ----------
+    event
+        ``"start"`` or ``"stop"``.
+    speed_m_s
+        Cruising speed in electric mode (m/s).
+    ramp_time_s
+        Duration of the planned engine-speed ramp, rest to idle or idle to rest (s).
+    profile
+        Shape of the ramp: ``"linear"``, ``"cubic"`` (3 s^2 - 2 s^3, acceleration continuous)
+        or ``"quintic"`` (10 s^3 - 15 s^4 + 6 s^5, jerk continuous).
+    pre_time_s, duration_s
+        Simulated time before and after ``t = 0`` (s).
+    fire_delay_s, fire_ramp_s
+        Start: ignition this long after the ramp ends; combustion (``fired``) rises from 0 to 1
+        (start) or falls from 1 to 0 from the fuel cut (stop) over ``fire_ramp_s``, cubically.
+    rest_crank_rad
+        Crank angle at rest, from cylinder 1's firing TDC (rad): where the engine rests before
+        a start; where the run-down of a stop is planned to end (stop-position control: the
+        crank angle at the fuel cut is chosen so that the planned profile ends there).
+    rolling_resistance, drag_area_m2, air_density_kg_m3
+        Road load at the cruising speed, ``m g c_r + rho C_d A v^2 / 2``, held constant.
+    control_period_s
+        Controller sample time (s).
+    substeps
+        RK4 steps per control period.
+    delay_periods
+        Periods between a measurement and the command it produces reaching the motors (0 or 1).
+    speed_loop_hz, speed_loop_damping
+        Natural frequency (Hz) and damping ratio of the engine-speed tracking loop, in the
+        rigid model; 0 Hz switches it off.
+    lead_compensation
+        Evaluate the compensation's ripple at the crank angle the engine will have when the
+        command acts (measured angle + speed x (delay + motor lag)) instead of at the measured
+        angle. Off reproduces the paper's scheme (and is better on this plant: the damper
+        delays the ripple on its way to the carrier).
+
+    The defaults of the controller and simulation fields are the settings of
+    ``problems/paper-start-stop.toml``, where each is sourced.
+    """
+
+    event: str
+    speed_m_s: float
+    ramp_time_s: float
+    profile: str
+    pre_time_s: float
+    duration_s: float
+    fire_delay_s: float
+    fire_ramp_s: float
+    rest_crank_rad: float
+    rolling_resistance: float
+    drag_area_m2: float
+    air_density_kg_m3: float
+    control_period_s: float = 1e-3
+    substeps: int = 2
+    delay_periods: int = 1
+    speed_loop_hz: float = 0.5
+    speed_loop_damping: float = 1.0
+    lead_compensation: bool = False
+
+    def __post_init__(self) -> None:
+        if self.event not in EVENTS:
+            raise ValueError(f"event must be one of {EVENTS}")
+        if self.profile not in PROFILES:
+            raise ValueError(f"profile must be one of {PROFILES}")
+        if self.delay_periods not in (0, 1):
+            raise ValueError("delay_periods must be 0 or 1")
+
+    @property
+    def samples(self) -> int:
+        """Number of controller periods simulated."""
+        return int(round((self.pre_time_s + self.duration_s) / self.control_period_s))
+
+
+@dataclass(frozen=True)
+class PlantPerturbation:
+    """A plant that differs from the controller's nominal model.
+
+    Attributes
+    ----------
+    label
+        Name in result files, e.g. ``"k_b+20%"``.
+    ripple_scale
+        Factor on the engine's torque ripple.
+    crank_error_rad
+        Error of the controller's crank-angle measurement (rad, added to the true angle).
+    k_b_scale
+        Factor on the half-shaft and tyre stiffnesses ``k_Ds`` and ``k_Ti`` together, so the
+        two-mass ``k_b`` of Eq. (23) scales by exactly this factor.
+    mass_scale
+        Factor on the vehicle's mass (and so on ``J_Bd = m r_w^2``).
+    """
+
+    label: str = "nominal"
+    ripple_scale: float = 1.0
+    crank_error_rad: float = 0.0
+    k_b_scale: float = 1.0
+    mass_scale: float = 1.0
+
+    def plant_vehicle(self, v: VehicleParams) -> VehicleParams:
+        """The plant's vehicle: ``v`` with this perturbation's stiffness and mass."""
+        if self.k_b_scale == 1.0 and self.mass_scale == 1.0:
+            return v
+        return v.with_changes(k_Ds=v.compliance.k_Ds * self.k_b_scale,
+                              k_Ti=v.compliance.k_Ti * self.k_b_scale,
+                              mass_kg=v.inertia.mass_kg * self.mass_scale)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"label": self.label, "ripple_scale": self.ripple_scale,
+                "crank_error_deg": math.degrees(self.crank_error_rad),
+                "k_b_scale": self.k_b_scale, "mass_scale": self.mass_scale}
+
+
+NOMINAL = PlantPerturbation()
+
+
+def speed_profile(s: np.ndarray, profile: str) -> tuple[np.ndarray, np.ndarray]:
+    """Shape ``S(s)`` and its slope ``dS/ds`` for ``s`` in [0, 1] (clipped outside)."""
+    s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
+    if profile == "linear":
+        inside = (s > 0) & (s < 1)
+        return s, inside.astype(float)
+    if profile == "cubic":
+        return 3 * s**2 - 2 * s**3, 6 * s - 6 * s**2
+    if profile == "quintic":
+        return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4
+    raise ValueError(f"unknown profile {profile!r}")
+
+
+def _cubic_ramp(s: np.ndarray) -> np.ndarray:
+    s = np.clip(s, 0.0, 1.0)
+    return 3 * s**2 - 2 * s**3
+
+
+# ---------------------------------------------------------------------------------------------
+# the controller
+
+SCHEDULE = ("w_ref", "alpha_ref", "fired", "T_L", "T1_ff", "T2_ff")
+"""Per-sample inputs of the controller: planned carrier speed (rad/s) and acceleration
+(rad/s^2), commanded combustion (0..1), load torque on the ring (N m), feedforward table torques
+(N m, used when ``use_ff`` is 1)."""
+
+CTRL_PARAMS = (
+    "i01", "i02", "J_S1", "J_S2", "J_R", "J_PC",  # the controller's rigid gear set (kg m^2)
+    "eta",                                        # ring -> differential ratio
+    *(f"eng_{n}" for n in ENGINE_PARAMS),         # the controller's engine model
+    "crank_error_rad", "lead_s",                  # crank-angle measurement error, prediction (s)
+    "use_ff", "comp_on", "f_gain",                # strategy: table on, compensation on, f
+    "kp", "ki",                                   # speed loop (1/s, 1/s^2)
+    "T1_max", "P1_max", "w1_max", "T2_max", "P2_max", "w2_max",  # envelopes (N m, W, rad/s)
+    "dT1_max", "dT2_max",                         # torque change per period (N m)
+    "Ts",                                         # sample time (s)
+)
+"""Order of the controller's parameter vector."""
+
+CONTROLLER_LOG = (
+    "T1_ref", "T2_ref",      # references (steady, Eqs. 17-18, or the table) incl. speed loop
+    "T1_comp", "T2_comp",    # ripple compensation, Eqs. 19-20
+    "T1_fb", "T2_fb",        # transfer-path feedback, Eqs. 31-36
+    "T1_cmd", "T2_cmd",      # limited command (applied one period later)
+    "T1_limited", "T2_limited",  # 1 where the limits changed the command
+    "dT_model",              # the controller's engine ripple (N m)
+    "T_steady_model",        # the controller's steady engine torque (N m)
+)
+
+
+@cache
+def event_controller(cylinders: int = 4) -> ca.Function:
+    """One sample of the event controller.
+
+    ``(y[18], u_prev[2], integ, sched[6], cp) -> (u_cmd[2], integ_next, log[12])`` with ``y``
+    the plant's outputs (:data:`PLANT_OUTPUTS`; only measurable ones are used: crank angle and
+    speed, carrier, differential and body speeds, motor speeds), ``u_prev`` the command in force,
+    ``integ`` the speed loop's integral (rad), ``sched`` as :data:`SCHEDULE`, ``cp`` as
+    :data:`CTRL_PARAMS`; ``log`` as :data:`CONTROLLER_LOG`.
+    """
+    y = ca.SX.sym("y", len(PLANT_OUTPUTS))
+    u_prev = ca.SX.sym("u_prev", 2)
+    integ = ca.SX.sym("integ")
+    s = ca.SX.sym("sched", len(SCHEDULE))
+    cp = ca.SX.sym("cp", len(CTRL_PARAMS))
+    C = {n: cp[i] for i, n in enumerate(CTRL_PARAMS)}
+    Y = {n: y[i] for i, n in enumerate(PLANT_OUTPUTS)}
+    S = {n: s[i] for i, n in enumerate(SCHEDULE)}
+    ne = len(ENGINE_PARAMS)
+    k0 = CTRL_PARAMS.index(f"eng_{ENGINE_PARAMS[0]}")
+    pe = cp[k0:k0 + ne]
+    w_e = Y["w_e"]
+    theta_m = Y["theta_e"] + C["crank_error_rad"] + C["lead_s"] * w_e
+    _, T_s, dT = engine_torque(cylinders)(theta_m, w_e, pe, S["fired"])[:3]
+    err = S["w_ref"] - Y["w_pc"]
+    integ_next = integ + C["Ts"] * err
+    gs = [C[n] for n in ("i01", "i02", "J_S1", "J_S2", "J_R", "J_PC")]
+    T1_ref, T2_ref, d1, d2 = ripple_compensation()(*gs, S["alpha_ref"], 0.0, T_s, dT, S["T_L"])
+    # Speed loop: a carrier torque J_c (kp e + ki integral), with J_c the carrier's inertia with
+    # the ring held, applied as a pure carrier torque (no static torque on the ring): the same
+    # split as the ripple compensation's, which is a pure carrier torque of -dT_E.
+    J_c = gearset_mass_matrix(*gs)[0, 0]
+    T_c = J_c * (C["kp"] * err + C["ki"] * integ)
+    k1, k2 = ripple_split()(gs[0], gs[1])
+    sl1, sl2 = -k1 * T_c, -k2 * T_c
+    base1 = (1 - C["use_ff"]) * T1_ref + C["use_ff"] * S["T1_ff"] + sl1
+    base2 = (1 - C["use_ff"]) * T2_ref + C["use_ff"] * S["T2_ff"] + sl2
+    comp1, comp2 = C["comp_on"] * d1, C["comp_on"] * d2
+    # Transfer-path feedback (Eqs. 31-36): dT = f (w_d - w_b) at the differential is taken off
+    # (Eq. 32), as the ring torque T_r = -dT / eta (Eq. 36), split as a pure ring torque.
+    i01, i02 = C["i01"], C["i02"]
+    T_r = -C["f_gain"] * (Y["w_d"] - Y["w_b"]) / C["eta"]
+    fb1 = (1 - i02) / (i01 - i02) * T_r
+    fb2 = -(1 - i01) / (i01 - i02) * T_r
+    raw = ca.vertcat(base1 + comp1 + fb1, base2 + comp2 + fb2)
+    dmax = ca.vertcat(C["dT1_max"], C["dT2_max"])
+    rl = u_prev + ca.fmin(ca.fmax(raw - u_prev, -dmax), dmax)
+    w_m = ca.vertcat(Y["w_mg1"], Y["w_mg2"])
+    T_max = ca.vertcat(C["T1_max"], C["T2_max"])
+    P_max = ca.vertcat(C["P1_max"], C["P2_max"])
+    w_max = ca.vertcat(C["w1_max"], C["w2_max"])
+    aw = ca.fabs(w_m)
+    avail = ca.if_else(aw > w_max, 0.0, ca.fmin(T_max, P_max / ca.fmax(aw, 1e-9)))
+    u = ca.fmin(ca.fmax(rl, -avail), avail)
+    limited = ca.fabs(u - raw) > 1e-9
+    log = ca.vertcat(base1, base2, comp1, comp2, fb1, fb2, u[0], u[1], limited[0], limited[1],
+                     dT, T_s)
+    return ca.Function("event_controller", [y, u_prev, integ, s, cp], [u, integ_next, log],
+                       ["y", "u_prev", "integ", "sched", "cp"], ["u_cmd", "integ_next", "log"])
+
+
+def controller_param_vector(v: VehicleParams, spec: EventSpec, strategy: Strategy,
+                            crank_error_rad: float = 0.0) -> np.ndarray:
+    """The controller's parameters (:data:`CTRL_PARAMS`): nominal model, strategy, limits."""
+    g, j = v.gear_set, v.inertia
+    wn = 2 * math.pi * spec.speed_loop_hz
+    kp = 2 * spec.speed_loop_damping * wn if strategy.speed_loop else 0.0
+    ki = wn**2 if strategy.speed_loop else 0.0
+    lead = (spec.control_period_s * spec.delay_periods
+            + 0.5 * (v.mg1.torque_time_constant_s + v.mg2.torque_time_constant_s)
+            if spec.lead_compensation else 0.0)
+    values: dict[str, float] = dict(
+        i01=g.i01, i02=g.i02, J_S1=j.J_S1, J_S2=j.J_S2,
+        J_R=j.J_R + j.J_Rd * (g.eta_Rd / g.eta) ** 2, J_PC=j.J_PC + j.J_e, eta=g.eta,
+        crank_error_rad=crank_error_rad, lead_s=lead,
+        use_ff=1.0 if strategy.feedforward is not None else 0.0,
+        comp_on=1.0 if strategy.compensation else 0.0,
+        f_gain=float(strategy.feedback_gain or 0.0), kp=kp, ki=ki,
+        T1_max=v.mg1.peak_torque_nm, P1_max=v.mg1.peak_power_w, w1_max=v.mg1.max_speed_rad_s,
+        T2_max=v.mg2.peak_torque_nm, P2_max=v.mg2.peak_power_w, w2_max=v.mg2.max_speed_rad_s,
+        dT1_max=v.mg1.torque_rate_limit_nm_s * spec.control_period_s,
+        dT2_max=v.mg2.torque_rate_limit_nm_s * spec.control_period_s,
+        Ts=spec.control_period_s)
+    for name, val in zip(ENGINE_PARAMS, engine_param_vector(v.engine), strict=True):
+        values[f"eng_{name}"] = float(val)
+    return np.array([values[k] for k in CTRL_PARAMS], dtype=float)
+
+
+# ---------------------------------------------------------------------------------------------
+# integration
+
+def rk4_step(f: ca.Function, x: ca.SX, args: list[Any], h: float, n: int) -> ca.SX:
+    """``n`` classic Runge-Kutta steps of ``xdot = f(x, *args)[0]`` over ``n h`` (symbolic)."""
+    for _ in range(n):
+        k1 = f(x, *args)[0]
+        k2 = f(x + h / 2 * k1, *args)[0]
+        k3 = f(x + h / 2 * k2, *args)[0]
+        k4 = f(x + h * k3, *args)[0]
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+NZ = len(PLANT_STATES) + 3
+"""Simulator state: plant states, the command in force (2), the speed loop's integral."""
+
+
+@cache
+def _period_function(cylinders: int, substeps: int, delay: int) -> ca.Function:
+    plant = event_plant(cylinders)
+    ctrl = event_controller(cylinders)
+    nx = len(PLANT_STATES)
+    z = ca.SX.sym("z", NZ)
+    s = ca.SX.sym("sched", len(SCHEDULE))
+    w = ca.SX.sym("w", 2)
+    p = ca.SX.sym("p", len(PLANT_PARAMS))
+    cp = ca.SX.sym("cp", len(CTRL_PARAMS))
+    Ts = cp[CTRL_PARAMS.index("Ts")]
+    x, u_app, integ = z[:nx], z[nx:nx + 2], z[nx + 2]
+    y = plant(x, u_app, w, p)[1]
+    u_new, integ_next, clog = ctrl(y, u_app, integ, s, cp)
+    u_used = u_app if delay == 1 else u_new
+    h = Ts / substeps
+    x_next = rk4_step(plant, x, [u_used, w, p], h, substeps)
+    z_next = ca.vertcat(x_next, u_new, integ_next)
+    log = ca.vertcat(y, u_used, clog)
+    return ca.Function("event_period", [z, s, w, p, cp], [z_next, log],
+                       ["z", "sched", "w", "p", "cp"], ["z_next", "log"])
+
+
+@lru_cache(maxsize=32)
+def event_simulator(n: int, cylinders: int = 4, substeps: int = 2, delay: int = 1
+                    ) -> ca.Function:
+    """``n`` controller periods chained with ``mapaccum``.
+
+    ``(z0[14], sched[6 x n], w[2 x n], p[38 x n], cp[nc x n]) -> (z[14 x n], log[nl x n])``:
+    ``z[:, k]`` is the state after period ``k``; ``log[:, k]`` holds the plant's outputs at the
+    start of period ``k``, the torque command in force during it and the controller's log.
+    """
+    return _period_function(cylinders, substeps, delay).mapaccum("event_sim", n)
+
+
+LOG_NAMES = (*PLANT_OUTPUTS, "T1_applied", "T2_applied", *CONTROLLER_LOG)
+"""Rows of the simulator's log."""
+
+
+# ---------------------------------------------------------------------------------------------
+# the event setup
+
+@dataclass(frozen=True)
+class EventSetup:
+    """An event planned on the nominal vehicle: what every strategy (and an OCP) starts from.
+
+    Attributes
+    ----------
+    spec, vehicle
+        The event and the nominal vehicle (the controller's model).
+    t_s
+        Controller sample times (s from the event's start; negative before it).
+    w_ref_rad_s, alpha_ref_rad_s2
+        Planned carrier (= engine) speed and acceleration at the samples.
+    fired
+        Commanded combustion (0..1) at the samples.
+    T_road_nm
+        Road load at the wheels (N m), from the nominal vehicle.
+    T_L_nm
+        The same reflected to the ring, the load torque of the gear-set model (N m).
+    T_ref_nm
+        Steady references (Eqs. 17-18) along the plan, at the planned speed, ``(n, 2)`` (N m).
+    x0
+        Initial plant state of the nominal plant (:data:`hevopt.plant.PLANT_STATES`).
+    p
+        Nominal plant parameters (:data:`hevopt.plant.PLANT_PARAMS`).
+    """
+
+    spec: EventSpec
+    vehicle: VehicleParams
+    t_s: np.ndarray
+    w_ref_rad_s: np.ndarray
+    alpha_ref_rad_s2: np.ndarray
+    fired: np.ndarray
+    T_road_nm: float
+    T_L_nm: float
+    T_ref_nm: np.ndarray
+    x0: np.ndarray
+    p: np.ndarray
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"spec": self.spec, "T_road_nm": self.T_road_nm, "T_L_nm": self.T_L_nm,
+                "samples": int(self.t_s.size)}
+
+
+def road_load_nm(spec: EventSpec, v: VehicleParams) -> float:
+    """Road load at the wheels at the cruising speed (N m)."""
+    force = (v.inertia.mass_kg * GRAVITY_M_S2 * spec.rolling_resistance
+             + 0.5 * spec.air_density_kg_m3 * spec.drag_area_m2 * spec.speed_m_s**2)
+    return force * v.inertia.wheel_radius_m
+
+
+def _controller_gearset(v: VehicleParams) -> list[float]:
+    g, j = v.gear_set, v.inertia
+    return [g.i01, g.i02, j.J_S1, j.J_S2, j.J_R + j.J_Rd * (g.eta_Rd / g.eta) ** 2,
+            j.J_PC + j.J_e]
+
+
+def _schedule(spec: EventSpec, v: VehicleParams) -> tuple[np.ndarray, ...]:
+    n = spec.samples
+    t = -spec.pre_time_s + spec.control_period_s * np.arange(n)
+    idle = v.engine.idle_speed_rad_s
+    S, dS = speed_profile(t / spec.ramp_time_s, spec.profile)
+    if spec.event == "start":
+        w_ref = idle * S
+        alpha = idle * dS / spec.ramp_time_s
+        t_fire = spec.ramp_time_s + spec.fire_delay_s
+        fired = _cubic_ramp((t - t_fire) / spec.fire_ramp_s)
+    else:
+        w_ref = idle * (1 - S)
+        alpha = -idle * dS / spec.ramp_time_s
+        fired = 1 - _cubic_ramp(t / spec.fire_ramp_s)
+    return t, w_ref, alpha, fired
+
+
+def initial_crank_angle(spec: EventSpec, v: VehicleParams) -> float:
+    """Crank angle at ``t = -pre_time`` (rad).
+
+    Start: the rest angle. Stop: the angle that puts the engine at ``rest_crank_rad`` (modulo
+    one firing interval) at the end of the planned run-down, at idle speed until the fuel cut.
+    Every profile of :data:`PROFILES` covers ``idle x ramp_time / 2`` of crank angle.
+    """
+    if spec.event == "start":
+        return spec.rest_crank_rad
+    idle = v.engine.idle_speed_rad_s
+    interval = 4 * math.pi / v.engine.cylinders
+    travel = idle * (spec.pre_time_s + spec.ramp_time_s / 2)
+    return float(np.mod(spec.rest_crank_rad - travel, interval))
+
+
+def initial_state(spec: EventSpec, v_ctrl: VehicleParams, v_plant: VehicleParams,
+                  p_plant: np.ndarray, T_road: float, fired0: float, w0: float
+                  ) -> np.ndarray:
+    """Steady initial state: cruise at ``spec.speed_m_s``, engine at ``w0`` (rest or idle).
+
+    The twists carry the static torques of the plant: half-shafts and tyres the road load,
+    the damper the engine's torque (its gas torque at the rest angle, or its steady torque at
+    idle). The motor torques are the controller's first steady references, so the command
+    and the plant agree at ``t = -pre_time``.
+    """
+    g = v_plant.gear_set
+    w_b = spec.speed_m_s / v_plant.inertia.wheel_radius_m
+    w_r = g.eta * w_b
+    theta0 = initial_crank_angle(spec, v_ctrl)
+    nc = PLANT_PARAMS.index("tau_mg1_s") - len(ENGINE_PARAMS)
+    pe = p_plant[nc:nc + len(ENGINE_PARAMS)]
+    scale = p_plant[PLANT_PARAMS.index("ripple_scale")]
+    _, Ts, dT = engine_torque(v_plant.engine.cylinders)(theta0, w0, pe, fired0)[:3]
+    T_eng0 = float(Ts) + scale * float(dT)
+    c = v_plant.compliance
+    T_L = T_road / v_ctrl.gear_set.eta
+    ctrl_eng = engine_param_vector(v_ctrl.engine)
+    T_s_model = float(engine_torque(v_ctrl.engine.cylinders)(theta0, w0, ctrl_eng, fired0)[1])
+    T1, T2 = (float(t) for t in gearset_inverse_dynamics()(*_controller_gearset(v_ctrl), 0.0,
+                                                            0.0, T_s_model, T_L))
+    x0 = dict(theta_e=theta0, phi_Dp=T_eng0 / c.k_Dp, phi_Ds=T_road / c.k_Ds,
+              phi_Ti=T_road / c.k_Ti, w_e=w0, w_pc=w0, w_r=w_r, w_w=w_b, w_b=w_b,
+              T_mg1=T1, T_mg2=T2)
+    return np.array([x0[k] for k in PLANT_STATES], dtype=float)
+
+
+def event_setup(spec: EventSpec, vehicle: VehicleParams) -> EventSetup:
+    """Plan an event on the nominal vehicle (see :class:`EventSetup`)."""
+    t, w_ref, alpha, fired = _schedule(spec, vehicle)
+    T_road = road_load_nm(spec, vehicle)
+    T_L = T_road / vehicle.gear_set.eta
+    p = plant_param_vector(vehicle)
+    gs = _controller_gearset(vehicle)
+    n = t.size
+    eng = engine_torque(vehicle.engine.cylinders)
+    pe = engine_param_vector(vehicle.engine)
+    T_s = np.array(eng.map(n)(np.zeros((1, n)), w_ref.reshape(1, -1), pe,
+                              fired.reshape(1, -1))[1]).ravel()
+    inv = gearset_inverse_dynamics().map(n)
+    T1, T2 = inv(*gs, alpha.reshape(1, -1), np.zeros((1, n)), T_s.reshape(1, -1), T_L)
+    T_ref = np.column_stack([np.array(T1).ravel(), np.array(T2).ravel()])
+    w0 = 0.0 if spec.event == "start" else vehicle.engine.idle_speed_rad_s
+    x0 = initial_state(spec, vehicle, vehicle, p, T_road, float(fired[0]), w0)
+    return EventSetup(spec=spec, vehicle=vehicle, t_s=t, w_ref_rad_s=w_ref,
+                      alpha_ref_rad_s2=alpha, fired=fired, T_road_nm=T_road, T_L_nm=T_L,
+                      T_ref_nm=T_ref, x0=x0, p=p)
+
+
+# ---------------------------------------------------------------------------------------------
+# running an event
+
+@dataclass(frozen=True)
+class EventRun:
+    """One simulated event under one strategy on one plant.
+
+    Attributes
+    ----------
+    event, strategy, perturbation
+        What was simulated.
+    status
+        ``"simulated"``.
+    t_s
+        Sample times (s from the event's start).
+    signals
+        Time series at the samples, by name (:data:`LOG_NAMES` plus ``w_ref``, ``fired``):
+        SI units (rad/s, N m, W, m/s^2, m/s^3).
+    metrics
+        :class:`hevopt.metrics.EventMetrics` over ``t >= 0``.
+    stats
+        Wall time (s), periods, substeps, real-time factor.
+    """
+
+    event: str
+    strategy: Strategy
+    perturbation: PlantPerturbation
+    status: str
+    t_s: np.ndarray
+    signals: Mapping[str, np.ndarray]
+    metrics: EventMetrics
+    stats: Mapping[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"event": self.event, "strategy": self.strategy.to_dict(),
+                "perturbation": self.perturbation.to_dict(), "status": self.status,
+                "metrics": self.metrics.to_dict(), "stats": dict(self.stats)}
+
+
+def simulate_arrays(setup: EventSetup, strategy: Strategy,
+                    perturbation: PlantPerturbation = NOMINAL
+                    ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+    """Run the compiled simulator; returns the log ``(n_log, n)``, final states, statistics."""
+    spec, v = setup.spec, setup.vehicle
+    v_plant = perturbation.plant_vehicle(v)
+    p = plant_param_vector(v_plant, ripple_scale=perturbation.ripple_scale)
+    cp = controller_param_vector(v, spec, strategy, perturbation.crank_error_rad)
+    n = setup.t_s.size
+    w0 = 0.0 if spec.event == "start" else v.engine.idle_speed_rad_s
+    x0 = initial_state(spec, v, v_plant, p, setup.T_road_nm, float(setup.fired[0]), w0)
+    z0 = np.concatenate([x0, x0[-2:], [0.0]])
+    T_ff = np.zeros((n, 2))
+    if strategy.feedforward is not None:
+        T_ff = np.column_stack(strategy.feedforward.at(setup.t_s))
+    sched = np.vstack([setup.w_ref_rad_s, setup.alpha_ref_rad_s2, setup.fired,
+                       np.full(n, setup.T_L_nm), T_ff[:, 0], T_ff[:, 1]])
+    w = np.vstack([setup.fired, np.full(n, setup.T_road_nm)])
+    sim = event_simulator(n, v.engine.cylinders, spec.substeps, spec.delay_periods)
+    t0 = time.perf_counter()
+    z, log = sim(z0, sched, w, np.tile(p[:, None], (1, n)), np.tile(cp[:, None], (1, n)))
+    wall = time.perf_counter() - t0
+    log = np.array(log)
+    z = np.array(z)
+    if not np.all(np.isfinite(log)):
+        raise NoSolutionError(f"the {spec.event} simulation under '{strategy.name}' "
+                              f"({perturbation.label}) diverged")
+    stats = {"wall_time_s": wall, "periods": n, "substeps": spec.substeps,
+             "simulated_time_s": n * spec.control_period_s,
+             "real_time_factor": n * spec.control_period_s / wall if wall > 0 else None}
+    return log, z, stats
+
+
+def run_event(setup: EventSetup, strategy: Strategy,
+              perturbation: PlantPerturbation = NOMINAL) -> EventRun:
+    """Simulate ``setup`` under ``strategy`` on the (possibly perturbed) plant.
+
+    Raises
+    ------
+    NoSolutionError
+        When the simulation diverges (non-finite values).
+    """
+    log, _, stats = simulate_arrays(setup, strategy, perturbation)
+    signals = {name: log[i] for i, name in enumerate(LOG_NAMES)}
+    signals["w_ref"] = setup.w_ref_rad_s
+    signals["fired"] = setup.fired
+    v = setup.vehicle
+    m = event_metrics(setup.t_s, signals, event=setup.spec.event,
+                      idle_speed_rad_s=v.engine.idle_speed_rad_s,
+                      efficiency=(v.mg1.efficiency, v.mg2.efficiency))
+    return EventRun(event=setup.spec.event, strategy=strategy, perturbation=perturbation,
+                    status="simulated", t_s=setup.t_s, signals=signals, metrics=m,
+                    stats=stats)
+
+
+def with_spec(setup: EventSetup, **changes: Any) -> EventSetup:
+    """Re-plan an event with some of its spec changed (e.g. ``ramp_time_s=0.5``)."""
+    return event_setup(replace(setup.spec, **changes), setup.vehicle)
