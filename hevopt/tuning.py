@@ -892,6 +892,7 @@ class StepMetrics:
     y0: float
     y_final: float
     peak: float
+    """The extreme value past ``y_final`` (``y_final`` itself without overshoot)."""
 
     def to_dict(self) -> dict[str, Any]:
         return {"overshoot": self.overshoot, "settling_time_s": self.settling_time_s,
@@ -917,7 +918,8 @@ def step_metrics(t: np.ndarray, y: np.ndarray, y_final: float, band: float = 0.0
         i = int(outside[-1])
         e0, e1 = err[i], err[i + 1]
         ts = float(t[i] + (t[i + 1] - t[i]) * (e0 - band) / (e0 - e1))
-    peak = float(y[np.argmax(np.abs(y - y_final))])
+    k = int(np.argmax(beyond))
+    peak = float(y[k]) if beyond[k] > 0 else float(y_final)  # extreme value past y_final
     return StepMetrics(overshoot, ts, y0, y_final, peak)
 
 

@@ -368,3 +368,33 @@ def test_two_mass_override_is_used(tmp_path):
     base = tune_gain(replace(prob.spec.two_mass, k_b=7588.277411203146), REQ)
     assert g.f != pytest.approx(base.f)
     assert math.isfinite(g.f)
+
+
+def test_fixed_objective_evaluates_a_given_gain(tmp_path):
+    """objective = "fixed" checks the requirements for f instead of tuning it."""
+    import json
+
+    from hevopt.cli import main
+
+    out = tmp_path / "fx"
+    assert main(["solve", str(PROBLEMS / "fixed-gain-evaluation.toml"), "--out", str(out),
+                 "--quiet", "--no-figures"]) == 0
+    r = json.loads((out / "result.json").read_text())
+    assert r["gain"]["f"] == 150.0 and r["gain"]["objective"] == "fixed"
+    lo, hi = r["gain"]["feasible_interval"]
+    assert not lo <= 150.0 <= hi
+    assert r["requirements_met"] is False  # outside the interval: not met, and said so
+    g = json.loads((out / "gains.json").read_text())
+    assert g["controller"]["f"] == 150.0
+
+
+def test_gain_table_needs_the_fixed_objective(tmp_path, capsys):
+    from hevopt.cli import main
+
+    text = (PROBLEMS / "fixed-gain-evaluation.toml").read_text().replace(
+        'objective = "fixed"', 'objective = "min-gain"')
+    (tmp_path / "reference-vehicle.toml").write_text(
+        (PROBLEMS / "reference-vehicle.toml").read_text())
+    (tmp_path / "p.toml").write_text(text)
+    assert main(["solve", str(tmp_path / "p.toml"), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    assert "gain" in capsys.readouterr().err

@@ -14,7 +14,10 @@ Two methods share the requirements and the outputs:
 Tables::
 
     method = "root-locus"        # or "lmi"
-    objective = "min-gain"       # "max-margin", "min-peak" (root-locus only)
+    objective = "min-gain"       # "max-margin", "min-peak" (root-locus only), or "fixed":
+
+    [gain]                       # objective = "fixed" only: evaluate and export this gain
+    f = 180.0                    # N m s/rad; the requirements are checked, not imposed
 
     [requirements]               # for every elastic pole (the rigid-body s = 0 is left out)
     max_overshoot = 0.05         # fraction -> sector zeta >= -ln Mp / sqrt(pi^2 + ln^2 Mp)
@@ -68,12 +71,14 @@ from typing import Any
 import numpy as np
 
 from ..config import Table
+from ..errors import NoSolutionError
 from ..gains import RegionSpec
 from ..params import TwoMassParams, VehicleParams
 from ..problem import Problem, ProblemContext
 from ..tuning import OBJECTIVES, Requirements
 
 __all__ = [
+    "gains_for_gain",
     "LmiSpec",
     "LocusSpec",
     "TuningResult",
@@ -184,6 +189,7 @@ class TuningSpec:
     robust: RobustSpec | None
     lmi: LmiSpec | None
     loci: tuple[LocusSpec, ...] = ()
+    fixed_f: float | None = None
 
     def two_mass_of(self, v: VehicleParams, scales: dict[str, float] | None = None
                     ) -> TwoMassParams:
@@ -378,7 +384,19 @@ def _parse_loci(t: Table, v: VehicleParams, method: str, lmi: LmiSpec | None,
 def parse(t: Table, ctx: ProblemContext) -> TuningSpec:
     """Validate the gain-tuning tables (see the module docstring)."""
     method = t.string("method", "root-locus", choices=METHODS)
-    objective = t.string("objective", "min-gain", choices=OBJECTIVES)
+    objective = t.string("objective", "min-gain", choices=(*OBJECTIVES, "fixed"))
+    gt = t.table("gain", None)
+    fixed_f = None
+    if objective == "fixed":
+        if method != "root-locus":
+            raise t.error("objective", objective, "\"fixed\" evaluates a given f: "
+                          "method = \"root-locus\" is expected")
+        if gt is None:
+            raise t.error("gain", "<missing>", "objective = \"fixed\" needs [gain] f = ...")
+        fixed_f = gt.number("f", nonnegative=True)
+        gt.done()
+    elif gt is not None:
+        raise t.error("gain", gt.data, "[gain] goes with objective = \"fixed\" only")
     if method == "lmi" and objective != "min-gain":
         raise t.error("objective", objective, "the LMI method minimises a bound on the gain "
                       "norm: \"min-gain\"")
@@ -405,7 +423,7 @@ def parse(t: Table, ctx: ProblemContext) -> TuningSpec:
     loci = _parse_loci(t, ctx.vehicle, method, lmi, tm)
     return TuningSpec(method=method, objective=objective, requirements=req, two_mass=tm,
                       two_mass_source=source, two_mass_overrides=over, sample_time_s=Ts,
-                      delay_samples=delay, robust=robust, lmi=lmi, loci=loci)
+                      delay_samples=delay, robust=robust, lmi=lmi, loci=loci, fixed_f=fixed_f)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -602,15 +620,31 @@ def solve(problem: Problem, *, progress: bool = False) -> TuningResult:
 def _solve_root_locus(problem: Problem, spec: TuningSpec) -> TuningResult:
     from ..analysis import peak_band, resonance_peak
     from ..lmi import chain_relative, two_mass_relative
-    from ..tuning import elastic_poly, pole_damping, tune_gain
+    from ..tuning import elastic_poly, feasible_interval, pole_damping, tune_gain
 
     t0 = time.perf_counter()
     req = spec.requirements
     regions = req.regions()
     verts = _vertex_models(problem, spec)
     tms = [(lb, spec.two_mass_of(v, sc)) for lb, v, sc in verts]
-    tuning = tune_gain(tms, req, spec.objective)
-    f = tuning.f
+    if spec.fixed_f is None:
+        tuning = tune_gain(tms, req, spec.objective)
+        f = tuning.f
+        tuned = tuning.to_dict()
+        interval = tuning.interval.as_list()
+        t_stats = {"tuning": tuning.stats, "nlp_iterations": tuning.nlp.iterations,
+                   "nlp_status": tuning.nlp.status}
+    else:
+        f = spec.fixed_f
+        try:
+            interval = feasible_interval(tms, req).as_list()
+        except NoSolutionError as exc:
+            interval, why = None, str(exc)
+        else:
+            why = None
+        tuned = {"f": f, "objective": "fixed", "feasible_interval": interval,
+                 "infeasible_reason": why}
+        t_stats = {}
     t1 = time.perf_counter()
     tm = spec.two_mass
     rm = two_mass_relative(tm)
@@ -659,7 +693,7 @@ def _solve_root_locus(problem: Problem, spec: TuningSpec) -> TuningResult:
                  "settling_time_s": 4.0 / ep.sigma_slow(0.0), "peak_hz": pk_o.freq_hz,
                  "peak_gain": pk_o.gain, "peak_band_hz": list(band),
                  "undamped_mode_hz": ep.wn / (2 * math.pi)}
-    gain = {**tuning.to_dict(), "K": K, "units": "N m s/rad",
+    gain = {**tuned, "K": K, "units": "N m s/rad",
             "fastest_settling_time_s": 4.0 / min(elastic_poly(t).wn for _, t in tms),
             "f_critical_damping": ep.f_of(2 * ep.wn)}
     requirements = {**req.to_dict(), "regions": [r.to_dict() for r in regions],
@@ -673,18 +707,16 @@ def _solve_root_locus(problem: Problem, spec: TuningSpec) -> TuningResult:
                           np.array([[-f]]), True, rm.C_rel, regions)
     loci, loci_plot = _loci(problem, spec, f=f, K=None)
     # root locus of f for Figs. 22-24
-    f_hi = max(2.5 * tuning.interval.f_max, 2.0 * f, 10.0)
+    f_hi = max(2.5 * (interval[1] if interval else f), 2.0 * f, 10.0)
     fs = np.concatenate([np.linspace(0, f_hi, 600), [ep.f_of(2 * ep.wn)]])
     fs.sort()
     locus = np.array([ep.poles(x) for x in fs])
     plot = {"bode": bode, "step": step_plot,
             "locus": {"f": fs, "poles": locus, "f_chosen": f,
-                      "interval": tuning.interval.as_list(), "poles_chosen": poles,
+                      "interval": interval, "poles_chosen": poles,
                       "vertex_poles": [np.array([[*p] for p in r["poles"]]) for r in vertex_rows]},
             "requirements": req, "loci": loci_plot, "pole_damping_min": summ["min_damping"]}
-    stats = {"tuning": tuning.stats, "nlp_iterations": tuning.nlp.iterations,
-             "nlp_status": tuning.nlp.status, "tuning_s": t1 - t0,
-             "wall_time_s": time.perf_counter() - t0}
+    stats = {**t_stats, "tuning_s": t1 - t0, "wall_time_s": time.perf_counter() - t0}
     result_core = dict(gain=gain, closed=closed, disc=disc, met=met, req=req, regions=regions)
     gains = _gains_scalar(problem, spec, tms, result_core, pole_damping)
     return TuningResult(problem=problem, status="solved", method="root-locus", gain=gain,
@@ -1063,7 +1095,12 @@ def summary(result: TuningResult) -> str:
     cl, ol, g = result.closed_loop, result.open_loop, result.gain
     lines = [f"{result.problem.name}: gain-tuning ({result.method}), {result.status}; "
              f"requirements {'met' if result.requirements_met else 'NOT met'}"]
-    if result.method == "root-locus":
+    if result.method == "root-locus" and g["objective"] == "fixed":
+        iv = g["feasible_interval"]
+        where = (f"feasible f in [{iv[0]:.6g}, {iv[1]:.6g}]" if iv is not None
+                 else f"no feasible f: {g['infeasible_reason']}")
+        lines.append(f"  f = {g['f']:.6g} N m s/rad (fixed, evaluated); {where}")
+    elif result.method == "root-locus":
         lo, hi = g["feasible_interval"]
         lines.append(f"  f = {g['f']:.6g} N m s/rad ({g['objective']}); feasible f in "
                      f"[{lo:.6g}, {hi:.6g}] ({g['binding']['lower']} .. {g['binding']['upper']})")
@@ -1103,3 +1140,25 @@ def summary(result: TuningResult) -> str:
                      f"{'met' if cc['requirements_met'] else 'not met'} (min damping "
                      f"{cc['min_damping']:.3g})")
     return "\n".join(lines)
+
+
+def gains_for_gain(vehicle: VehicleParams, two_mass: TwoMassParams, f: float,
+                   max_overshoot: float, max_settling_time_s: float, *,
+                   sample_time_s: float = 1e-3, delay_samples: int = 1,
+                   name: str = "interactive") -> Any:
+    """The gains document for a given f on a given two-mass plant (objective ``fixed``).
+
+    What the interactive tuning panel exports: the same evaluation and the same file as
+    ``hevopt solve`` on a gain-tuning problem with ``objective = "fixed"``.
+    """
+    tm0 = TwoMassParams.from_vehicle(vehicle)
+    over = {k: getattr(two_mass, k) for k in ("J_d", "J_b", "k_b", "c_b")
+            if getattr(two_mass, k) != getattr(tm0, k)}
+    spec = TuningSpec(method="root-locus", objective="fixed",
+                      requirements=Requirements(max_overshoot, max_settling_time_s),
+                      two_mass=two_mass, two_mass_source="set interactively",
+                      two_mass_overrides=over, sample_time_s=sample_time_s,
+                      delay_samples=delay_samples, robust=None, lmi=None, fixed_f=float(f))
+    problem = Problem(name=name, kind="gain-tuning", file=Path(f"{name}.toml"),
+                      vehicle=vehicle, spec=spec, description="exported from hevopt.widgets")
+    return solve(problem).gains

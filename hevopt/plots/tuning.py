@@ -34,7 +34,7 @@ def _sector_line(ax: Any, zeta: float, radius: float, **kw: Any) -> None:
 def _draw_locus(ax: Any, loc: dict[str, Any]) -> None:
     P = np.asarray(loc["poles"])
     f = np.asarray(loc["f"])
-    lo, hi = loc["interval"]
+    lo, hi = loc["interval"] if loc["interval"] is not None else (np.nan, np.nan)
     inside = (f >= lo) & (f <= hi)
     for j in range(P.shape[1]):
         ax.plot(P[:, j].real, P[:, j].imag, color="k", lw=1.0,
@@ -63,7 +63,7 @@ def root_locus_figure(result: Any) -> Figure:
     req = result.plot["requirements"]
     P = np.asarray(loc["poles"])
     f = np.asarray(loc["f"])
-    lo, hi = loc["interval"]
+    hi = loc["interval"][1] if loc["interval"] is not None else loc["f_chosen"]
     near = P[(f <= hi) | (f <= loc["f_chosen"])]
     lim = 1.3 * max(float(np.max(np.abs(near))), float(np.max(np.abs(P[0]))), req.sigma_min)
     fig = Figure(figsize=(12, 6), layout="constrained")

@@ -1,0 +1,93 @@
+"""The interactive tuning panel: controls move the figure's data, buttons tune and export."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import PROBLEMS
+
+pytest.importorskip("ipywidgets")
+
+from hevopt.widgets import TuningPanel, TuningSession, TuningState  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def session():
+    return TuningSession.from_files(PROBLEMS / "reference-vehicle.toml",
+                                    PROBLEMS / "engine-start-event.toml")
+
+
+@pytest.fixture()
+def panel(session, tmp_path):
+    return TuningPanel(session, TuningState(f=100.0), gains_path=tmp_path / "gains.json")
+
+
+def _changed(a, b):
+    return any(x.shape != y.shape or not np.allclose(x, y) for x, y in zip(a, b, strict=True))
+
+
+def test_f_slider_moves_poles_closed_loop_step_and_event(panel):
+    before = panel.figure_data()
+    panel.set(f=250.0)
+    after = panel.figure_data()
+    for name in ("poles", "closed", "step", "ev1"):
+        assert _changed(before[name], after[name]), name
+    for name in ("open", "ev0", "sector_up", "settle", "feasible"):
+        assert not _changed(before[name], after[name]), name
+    # the drawn poles are the closed-loop eigenvalues at the new gain
+    from hevopt.analysis import two_mass_poles
+
+    drawn = np.sort_complex(after["poles"][0] + 1j * after["poles"][1])
+    want = np.sort_complex(two_mass_poles(panel.session.plant(panel.state.plant_key), 250.0)[1:])
+    assert np.allclose(drawn, want, rtol=1e-9)
+    # more damping: the event's peak body acceleration falls
+    assert np.max(np.abs(after["ev1"][1])) < np.max(np.abs(before["ev1"][1]))
+
+
+def test_requirement_sliders_move_contours_and_interval(panel):
+    before = panel.figure_data()
+    panel.set(max_overshoot=0.15)
+    mid = panel.figure_data()
+    assert _changed(before["sector_up"], mid["sector_up"])
+    assert _changed(before["feasible"], mid["feasible"])
+    panel.set(max_settling_time_s=0.4)
+    after = panel.figure_data()
+    assert after["settle"][0][0] == pytest.approx(-4.0 / 0.4)
+
+
+def test_plant_sliders_move_everything_plant_dependent(panel):
+    before = panel.figure_data()
+    panel.set(k_b_scale=1.3)
+    after = panel.figure_data()
+    for name in ("open", "closed", "poles", "ev0", "ev1"):
+        assert _changed(before[name], after[name]), name
+
+
+def test_infeasible_requirements_show_no_interval(panel):
+    panel.set(max_settling_time_s=0.05)  # faster than relative-speed feedback allows
+    assert panel.figure_data()["feasible"][0].size == 0
+    assert "no feasible" in panel.t_locus.get_text()
+    assert panel.tune() is None and "no gain" in panel.status.value
+
+
+def test_tune_button_moves_the_slider_to_the_optimum(panel):
+    from hevopt.tuning import Requirements, feasible_interval
+
+    f = panel.tune()
+    iv = feasible_interval([("p", panel.session.plant(panel.state.plant_key))],
+                           Requirements(panel.state.max_overshoot,
+                                        panel.state.max_settling_time_s))
+    assert f == pytest.approx(iv.f_min, rel=1e-6)
+    assert panel.controls["f"].value == pytest.approx(f, rel=1e-6)
+    assert panel.state.f == pytest.approx(f, rel=1e-6)
+
+
+def test_export_writes_a_valid_gains_file(panel):
+    from hevopt.gains import load_gains
+
+    panel.set(f=180.0)
+    p = panel.export()
+    g = load_gains(p)
+    assert g.controller.f == pytest.approx(180.0)
+    assert g.discrete.sample_time_s > 0
