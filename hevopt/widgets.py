@@ -162,20 +162,26 @@ class TuningSession:
         spec = self._event_problem.spec.events["start"]
         return event_setup(spec, self._event_problem.vehicle)
 
-    def _perturbation(self, key: tuple[float, float, float]) -> Any:
+    @staticmethod
+    def event_key(key: tuple[float, float, float]) -> tuple[float, float]:
+        """The part of the plant the event simulation sees: mass and stiffness factors (its
+        damping comes from the vehicle's components, not from the two-mass c_b)."""
+        return key[0], key[1]
+
+    def _perturbation(self, key: tuple[float, float]) -> Any:
         from .simulate import PlantPerturbation
 
-        mass, kb, _ = key
+        mass, kb = key
         return PlantPerturbation(label="widget", k_b_scale=kb, mass_scale=mass)
 
-    def _event_baseline(self, key: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    def _event_baseline(self, key: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
         from .simulate import run_event
         from .strategies import Strategy
 
         run = run_event(self.event_setup(), Strategy("uncontrolled"), self._perturbation(key))
         return run.t_s, run.signals["a_x"]
 
-    def _event_with_gain(self, key: tuple[float, float, float], f: float
+    def _event_with_gain(self, key: tuple[float, float], f: float
                          ) -> tuple[np.ndarray, np.ndarray]:
         from .simulate import run_event
         from .strategies import Strategy
@@ -378,7 +384,7 @@ class TuningPanel:
         self.ax_step.set_ylim(lo - pad, hi + pad)
         self.ax_step.set_ylabel("alpha_d / final value (-)")
         if ses.has_event:
-            t0e, a0 = ses.event_baseline(key)
+            t0e, a0 = ses.event_baseline(ses.event_key(key))
             self.ax_event.set_xlim(t0e[0], t0e[-1])
             lim = 1.4 * max(float(np.max(np.abs(a0))), 1e-3)
             self.ax_event.set_ylim(-lim, lim)
@@ -423,8 +429,9 @@ class TuningPanel:
         self.l_band_lo.set_data([0, t[-1]], [0.98] * 2)
         self.l_ts.set_data([s.max_settling_time_s] * 2, list(self.ax_step.get_ylim()))
         if ses.has_event:
-            t0e, a0 = ses.event_baseline(key)
-            t1e, a1 = ses.event_with_gain(key, round(s.f, 6))
+            ek = ses.event_key(key)
+            t0e, a0 = ses.event_baseline(ek)
+            t1e, a1 = ses.event_with_gain(ek, round(s.f, 6))
             self.l_ev0.set_data(t0e, a0)
             self.l_ev1.set_data(t1e, a1)
             self.t_event.set_text(f"peak |a_x| {np.max(np.abs(a1[t1e >= 0])):.2f} m/s^2 "
