@@ -7,6 +7,7 @@ only to cross-check and for Bode data in figures, and is imported lazily.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 
@@ -25,6 +26,7 @@ from .params import TwoMassParams
 
 __all__ = [
     "ChainModes",
+    "golden_max",
     "chain_linearization",
     "Peak",
     "chain_modes",
@@ -37,6 +39,34 @@ __all__ = [
 ]
 
 TWO_PI = 2.0 * math.pi
+
+
+def golden_max(fun: Callable[[float], float], a: float, b: float, iters: int = 200, rtol: float = 1e-14
+                ) -> tuple[float, float]:
+    """Maximise a unimodal (quasi-concave) function on [a, b] by golden-section search.
+
+    Stops when the bracket is within ``rtol`` relative; the ends are candidates too.
+    Returns ``(x, fun(x))``.
+    """
+    invphi = (math.sqrt(5.0) - 1.0) / 2.0
+    lo, hi = a, b
+    c, d = hi - invphi * (hi - lo), lo + invphi * (hi - lo)
+    fc, fd = fun(c), fun(d)
+    for _ in range(iters):
+        if hi - lo <= rtol * max(abs(lo), abs(hi), 1.0):
+            break
+        if fc >= fd:
+            hi, d, fd = d, c, fc
+            c = hi - invphi * (hi - lo)
+            fc = fun(c)
+        else:
+            lo, c, fc = c, d, fd
+            d = lo + invphi * (hi - lo)
+            fd = fun(d)
+    cands = [(fun(a), a), (fun(b), b), (fun(0.5 * (lo + hi)), 0.5 * (lo + hi))]
+    best = max(cands, key=lambda t: t[0])
+    return best[1], best[0]
+
 
 
 def two_mass_matrices(tm: TwoMassParams, f: float = 0.0) -> tuple[np.ndarray, ...]:
@@ -105,24 +135,12 @@ def resonance_peak(tm: TwoMassParams, f: float = 0.0, *, tol_hz: float = 1e-4,
     if k == 0 or k == grid.size - 1:
         return Peak(freq_hz=None, gain=float(g[k]), band_hz=(lo, hi))
     a, b = grid[k - 1], grid[k + 1]
-    invphi = (math.sqrt(5) - 1) / 2
 
     def gain_at(x: float) -> float:
         return float(two_mass_gain(tm, f, np.array([x]))[0])
 
-    c, d = b - invphi * (b - a), a + invphi * (b - a)
-    gc, gd = gain_at(c), gain_at(d)
-    while b - a > tol_hz / 4:
-        if gc > gd:
-            b, d, gd = d, c, gc
-            c = b - invphi * (b - a)
-            gc = gain_at(c)
-        else:
-            a, c, gc = c, d, gd
-            d = a + invphi * (b - a)
-            gd = gain_at(d)
-    fpk = 0.5 * (a + b)
-    return Peak(freq_hz=float(fpk), gain=max(gain_at(fpk), float(g[k])), band_hz=(lo, hi))
+    fpk, gpk = golden_max(gain_at, a, b, rtol=tol_hz / (4 * b))
+    return Peak(freq_hz=float(fpk), gain=max(gpk, float(g[k])), band_hz=(lo, hi))
 
 
 @dataclass(frozen=True)

@@ -62,7 +62,7 @@ from .models.driveline import (
     two_mass_model,
     two_mass_param_vector,
 )
-from .models.gearset import gearset_inverse_dynamics, ripple_split
+from .models.gearset import ring_torque_split, ripple_split
 from .params import TwoMassParams, VehicleParams
 
 __all__ = [
@@ -72,7 +72,6 @@ __all__ = [
     "region_label",
     "regional_state_feedback",
     "relative_model",
-    "ring_split",
     "ripple_coefficients",
     "two_mass_relative",
 ]
@@ -81,27 +80,6 @@ __all__ = [
 # ---------------------------------------------------------------------------------------------
 # the pure ring-torque split and the ripple split
 
-@cache
-def ring_split() -> ca.Function:
-    """``(i01, i02) -> (s1, s2)``: motor torques per unit of pure ring torque.
-
-    Derived from the gear set's inverse dynamics: the change of ``(T_E1, T_E2)`` that replaces a
-    change of the output load ``T_L`` at unchanged accelerations is a torque on the ring alone,
-    with no generalised force on the carrier. Symbolically
-    ``s1 = (1 - i02)/(i01 - i02)``, ``s2 = -(1 - i01)/(i01 - i02)``.
-    """
-    names = "i01 i02 J_S1 J_S2 J_R J_PC alpha_pc alpha_r T_eng T_L".split()
-    sym = [ca.SX.sym(n) for n in names]
-    T = gearset_inverse_dynamics()(*sym)
-    k = ca.simplify(ca.jacobian(ca.vertcat(*T), sym[9]))
-    if ca.depends_on(k, ca.vertcat(*sym[2:])):
-        raise RuntimeError("the ring-torque split should depend on the ratios only")
-    f = ca.Function("ring_split_full", sym, [k[0], k[1]])
-    i01, i02 = sym[0], sym[1]
-    s1, s2 = f(i01, i02, *([0.0] * 8))
-    return ca.Function("ring_split", [i01, i02], [s1, s2], ["i01", "i02"], ["s1", "s2"])
-
-
 def ripple_coefficients(i01: float, i02: float) -> tuple[float, float]:
     """``(k1, k2)`` of Eqs. (19)-(20) from :func:`hevopt.models.gearset.ripple_split`."""
     k1, k2 = ripple_split()(i01, i02)
@@ -109,7 +87,7 @@ def ripple_coefficients(i01: float, i02: float) -> tuple[float, float]:
 
 
 def _ring_split_numbers(v: VehicleParams) -> tuple[float, float]:
-    s1, s2 = ring_split()(v.gear_set.i01, v.gear_set.i02)
+    s1, s2 = ring_torque_split()(v.gear_set.i01, v.gear_set.i02)
     return float(s1), float(s2)
 
 

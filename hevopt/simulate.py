@@ -60,6 +60,7 @@ from .models.engine import ENGINE_PARAMS, engine_param_vector, engine_torque
 from .models.gearset import (
     gearset_inverse_dynamics,
     gearset_mass_matrix,
+    ring_torque_split,
     ripple_compensation,
     ripple_split,
 )
@@ -320,8 +321,8 @@ def event_controller(cylinders: int = 4) -> ca.Function:
     # (Eq. 32), as the ring torque T_r = -dT / eta (Eq. 36), split as a pure ring torque.
     i01, i02 = C["i01"], C["i02"]
     T_r = -C["f_gain"] * (Y["w_d"] - Y["w_b"]) / C["eta"]
-    fb1 = (1 - i02) / (i01 - i02) * T_r
-    fb2 = -(1 - i01) / (i01 - i02) * T_r
+    s1, s2 = ring_torque_split()(i01, i02)
+    fb1, fb2 = s1 * T_r, s2 * T_r
     raw = ca.vertcat(base1 + comp1 + fb1, base2 + comp2 + fb2)
     dmax = ca.vertcat(C["dT1_max"], C["dT2_max"])
     rl = u_prev + ca.fmin(ca.fmax(raw - u_prev, -dmax), dmax)

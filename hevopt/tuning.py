@@ -43,6 +43,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .analysis import golden_max as _golden_max
 from .errors import NoSolutionError
 from .gains import RegionSpec
 from .models.driveline import two_mass_char_poly, two_mass_freq, two_mass_param_vector
@@ -442,29 +443,6 @@ def margin(eps: Sequence[ElasticPoly], req: Requirements, f: float) -> float:
     if req.max_gain is not None:
         vals.append(req.max_gain / f - 1.0 if f > 0 else math.inf)
     return min(vals)
-
-
-def _golden_max(fun: Any, a: float, b: float, iters: int = 200, rtol: float = 1e-14
-                ) -> tuple[float, float]:
-    """Maximise a unimodal (quasi-concave) function on [a, b]; ends included."""
-    invphi = (math.sqrt(5.0) - 1.0) / 2.0
-    lo, hi = a, b
-    c, d = hi - invphi * (hi - lo), lo + invphi * (hi - lo)
-    fc, fd = fun(c), fun(d)
-    for _ in range(iters):
-        if hi - lo <= rtol * max(abs(lo), abs(hi), 1.0):
-            break
-        if fc >= fd:
-            hi, d, fd = d, c, fc
-            c = hi - invphi * (hi - lo)
-            fc = fun(c)
-        else:
-            lo, c, fc = c, d, fd
-            d = lo + invphi * (hi - lo)
-            fd = fun(d)
-    cands = [(fun(a), a), (fun(b), b), (fun(0.5 * (lo + hi)), 0.5 * (lo + hi))]
-    best = max(cands, key=lambda t: t[0])
-    return best[1], best[0]
 
 
 def peak_gain(vertices: Vertices, f: float) -> float:

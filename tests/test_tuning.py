@@ -13,8 +13,9 @@ import pytest
 from hevopt.analysis import two_mass_gain, two_mass_matrices
 from hevopt.cli import main
 from hevopt.errors import NoSolutionError, ProblemError
-from hevopt.lmi import chain_relative, ring_split, two_mass_relative
+from hevopt.lmi import chain_relative, two_mass_relative
 from hevopt.models.driveline import chain_matrices, chain_param_vector
+from hevopt.models.gearset import ring_torque_split
 from hevopt.params import TwoMassParams, load_vehicle
 from hevopt.problem import load_problem
 from hevopt.rootlocus import parameter_locus
@@ -350,7 +351,7 @@ def test_damper_locus_on_the_chain_moves_only_with_k_dp(vehicle):
 
 def test_ring_split_is_a_pure_ring_torque(vehicle):
     g = vehicle.gear_set
-    s1, s2 = (float(x) for x in ring_split()(g.i01, g.i02))
+    s1, s2 = (float(x) for x in ring_torque_split()(g.i01, g.i02))
     assert s1 == pytest.approx((1 - g.i02) / (g.i01 - g.i02), rel=1e-12)
     assert s2 == pytest.approx(-(1 - g.i01) / (g.i01 - g.i02), rel=1e-12)
     F = chain_matrices(chain_param_vector(vehicle)).F

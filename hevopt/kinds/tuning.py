@@ -916,10 +916,11 @@ def _discrete_controller(K: np.ndarray, Ts: float, delay: int) -> Any:
 
 def _actuation(v: VehicleParams, location: str, n_out: int) -> Any:
     from ..gains import Actuation, RippleSplit
-    from ..lmi import ring_split, ripple_coefficients
+    from ..lmi import ripple_coefficients
+    from ..models.gearset import ring_torque_split
 
     g = v.gear_set
-    s1, s2 = (float(x) for x in ring_split()(g.i01, g.i02))
+    s1, s2 = (float(x) for x in ring_torque_split()(g.i01, g.i02))
     k1, k2 = ripple_coefficients(g.i01, g.i02)
     if location == "differential":
         to_motors = ((s1 / g.eta,) * n_out, (s2 / g.eta,) * n_out)
@@ -977,12 +978,25 @@ def _jsonable(x: Any) -> Any:
     return to_jsonable(x)
 
 
+def _achieved_common(core: dict[str, Any]) -> dict[str, Any]:
+    """The ``achieved`` entries every gains file has (see the schema)."""
+    closed, disc = core["closed"], core["disc"]
+    return {
+        "requirements_met": bool(core["met"]),
+        "poles": closed["poles"], "min_damping": closed["pole_damping_min"],
+        "settling_time_s": closed["settling_time_s"],
+        "discrete_requirements_met": bool(disc["requirements_met"]),
+        "discrete_poles_z": _jsonable(disc["poles_z"]),
+        "discrete_poles_s": _jsonable(disc["poles_s"]),
+    }
+
+
 def _gains_scalar(problem: Problem, spec: TuningSpec, tms: list[tuple[str, TwoMassParams]],
                   core: dict[str, Any], pole_damping: Any) -> Any:
     from ..gains import Controller, Gains
 
     f = float(core["gain"]["f"])
-    closed, disc = core["closed"], core["disc"]
+    closed = core["closed"]
     ctl = Controller(
         type="relative-speed-feedback",
         law="T_fb = -f (theta_d_dot - theta_b_dot): Eq. (31) dT = f (w_d - w_b) subtracted "
@@ -993,12 +1007,7 @@ def _gains_scalar(problem: Problem, spec: TuningSpec, tms: list[tuple[str, TwoMa
     verts = ([(lb, {k: float(x) for k, x in dataclasses.asdict(t).items()}) for lb, t in tms[1:]]
              if spec.robust is not None else [])
     achieved = {
-        "requirements_met": bool(core["met"]),
-        "poles": closed["poles"], "min_damping": closed["pole_damping_min"],
-        "settling_time_s": closed["settling_time_s"],
-        "discrete_requirements_met": bool(disc["requirements_met"]),
-        "discrete_poles_z": _jsonable(disc["poles_z"]),
-        "discrete_poles_s": _jsonable(disc["poles_s"]),
+        **_achieved_common(core),
         "zeta": closed["zeta"], "feasible_interval": core["gain"]["feasible_interval"],
         "step_overshoot": closed["step_overshoot"],
         "step_settling_time_s": closed["step_settling_time_s"],
@@ -1021,7 +1030,7 @@ def _gains_lmi(problem: Problem, spec: TuningSpec,
 
     rm, res = core["model"], core["lmi"]
     K = res.K
-    closed, disc = core["closed"], core["disc"]
+    closed = core["closed"]
     chain = rm.name == "torsional-chain"
     ctl = Controller(
         type="state-feedback",
@@ -1043,12 +1052,7 @@ def _gains_lmi(problem: Problem, spec: TuningSpec,
     vlist = ([(lb, params_of(v, sc)) for lb, v, sc in verts if lb != "nominal"]
              if spec.robust is not None else [])
     achieved = {
-        "requirements_met": bool(core["met"]),
-        "poles": closed["poles"], "min_damping": closed["pole_damping_min"],
-        "settling_time_s": closed["settling_time_s"],
-        "discrete_requirements_met": bool(disc["requirements_met"]),
-        "discrete_poles_z": _jsonable(disc["poles_z"]),
-        "discrete_poles_s": _jsonable(disc["poles_s"]),
+        **_achieved_common(core),
         "gain_bound": res.gain_bound, "gain_norm": res.gain_norm,
         "vertices": len(core["labels"]),
         "step_overshoot": closed["step_overshoot"],

@@ -22,6 +22,7 @@ __all__ = [
     "gearset_inverse_kinematics",
     "gearset_kinematics",
     "gearset_mass_matrix",
+    "ring_torque_split",
     "ripple_compensation",
     "ripple_split",
 ]
@@ -113,6 +114,25 @@ def gearset_inverse_dynamics() -> ca.Function:
                        ["T_E1", "T_E2"])
 
 
+def _torque_sensitivity(wrt: str, name: str) -> ca.Function:
+    """``(i01, i02) -> (d T_E1, d T_E2)`` per unit of the inverse dynamics' input ``wrt``.
+
+    The torque distribution is linear, so these sensitivities are constants; they must depend on
+    the ratios alone (checked), not on the inertias or the operating point.
+    """
+    p = _sym(_GS_PARAMS)
+    rest = _sym("alpha_pc alpha_r T_eng T_L")
+    T = gearset_inverse_dynamics()(*p, *rest)
+    var = rest[["alpha_pc", "alpha_r", "T_eng", "T_L"].index(wrt)]
+    k = ca.simplify(ca.jacobian(ca.vertcat(*T), var))
+    if ca.depends_on(k, ca.vertcat(*p[2:], *rest)):
+        raise RuntimeError(f"{name} should depend on the ratios only")
+    f = ca.Function(f"{name}_full", [*p, *rest], [k[0], k[1]])
+    i01, i02 = p[0], p[1]
+    k1, k2 = f(i01, i02, *([0.0] * 8))
+    return ca.Function(name, [i01, i02], [k1, k2], ["i01", "i02"], ["k1", "k2"])
+
+
 @cache
 def ripple_split() -> ca.Function:
     """Ripple coefficients of Eqs. (19)-(20): ``(i01, i02) -> (k1, k2)``.
@@ -122,19 +142,19 @@ def ripple_split() -> ca.Function:
     to the engine torque; symbolically ``k1 = i02/(i01 - i02)`` (the paper prints
     ``i01/(i01 - i02)``) and ``k2 = -i01/(i01 - i02)``.
     """
-    p = _sym(_GS_PARAMS)
-    rest = _sym("alpha_pc alpha_r T_eng T_L")
-    T = gearset_inverse_dynamics()(*p, *rest)
-    k = ca.jacobian(ca.vertcat(*T), rest[2])
-    k = ca.simplify(k)
-    # The sensitivities are independent of the inertias and of the operating point.
-    if ca.depends_on(k, ca.vertcat(*p[2:], *rest)):
-        raise RuntimeError("ripple split should depend on the ratios only")
-    f = ca.Function("ripple_split_full", [*p, *rest], [k[0], k[1]])
-    i01, i02 = p[0], p[1]
-    zeros = [0.0] * 8
-    k1, k2 = f(i01, i02, *zeros)
-    return ca.Function("ripple_split", [i01, i02], [k1, k2], ["i01", "i02"], ["k1", "k2"])
+    return _torque_sensitivity("T_eng", "ripple_split")
+
+
+@cache
+def ring_torque_split() -> ca.Function:
+    """``(i01, i02) -> (s1, s2)``: motor torques per unit of pure ring torque (Eq. 36's split).
+
+    The sensitivities of the torque distribution to the output load: the motor torques that put
+    a torque on the ring alone, with no generalised force on the carrier. Symbolically
+    ``s1 = (1 - i02)/(i01 - i02)``, ``s2 = -(1 - i01)/(i01 - i02)`` (the ``T_R`` coefficients
+    of Eqs. 19-20).
+    """
+    return _torque_sensitivity("T_L", "ring_torque_split")
 
 
 @cache
