@@ -28,8 +28,22 @@ _EXPORTS: dict[str, str] = {
     "resonance_peak": "hevopt.analysis",
     "two_mass_poles": "hevopt.analysis",
     "chain_modes": "hevopt.analysis",
-    # gains
+    # gain tuning
+    "Requirements": "hevopt.tuning",
+    "feasible_interval": "hevopt.tuning",
+    "tune_gain": "hevopt.tuning",
+    "regional_state_feedback": "hevopt.lmi",
+    "parameter_locus": "hevopt.rootlocus",
+    # events
+    "EventSpec": "hevopt.simulate",
+    "PlantPerturbation": "hevopt.simulate",
+    "Strategy": "hevopt.strategies",
+    "event_setup": "hevopt.simulate",
+    "run_event": "hevopt.simulate",
+    # gains and other runtimes
     "load_gains": "hevopt.gains",
+    "GainController": "hevopt.runtime",
+    "export_c": "hevopt.codegen",
 }
 
 __all__ = ["__version__", *sorted(_EXPORTS)]

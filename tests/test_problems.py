@@ -60,3 +60,10 @@ def test_default_output_folder(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["solve", str(PROBLEMS / "paper-two-mass.toml"), "--quiet", "--no-figures"]) == 0
     assert (tmp_path / "results" / "paper-two-mass" / "result.json").is_file()
+
+
+def test_public_api_resolves():
+    import hevopt
+
+    for name in hevopt.__all__:
+        assert getattr(hevopt, name) is not None, name
