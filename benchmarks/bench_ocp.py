@@ -1,0 +1,252 @@
+"""Speed of the torque OCP (issue 5), printed, never asserted.
+
+Run: ``/tmp/venv/bin/python benchmarks/bench_ocp.py [--repeats 5] [--quick] [--json out.json]``
+
+1. The reference cranking OCP (``problems/crank-ocp.toml`` with the cranking time given,
+   0.5 s, so every solve is the same problem) at 1 ms intervals, N = 1000: NLP build time
+   (transcription, stage derivatives, solver set-up; with the compiled stage functions from
+   the on-disk cache, and once more compiled from scratch into an empty cache) and the
+   median solve time over ``--repeats`` solves from the same warm start. IPOPT and fatrop.
+2. The same NLP written as a user first writes it: CasADi ``Opti`` (MX), a loop over the
+   intervals calling the same stage expressions, default options; its build and solve time
+   and hevopt's speed-up.
+3. Solve time for N = 250, 500, 1000, 2000, 4000 over the same 1 s horizon, and the growth
+   exponent fitted to ``t = c N^p`` (least squares in log-log).
+
+The machine has 2 cores shared with other work: timings are noisy; medians help.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from hevopt.ocp import (  # noqa: E402
+    TorqueOCP,
+    Transcription,
+    build_event_nlp,
+    solve_event_ocp,
+)
+from hevopt.problem import load_problem  # noqa: E402
+from hevopt.simulate import event_setup  # noqa: E402
+
+T_CRANK = 0.5
+
+
+def reference(N: int = 1000, solver: str = "ipopt"):
+    problem = load_problem(ROOT / "problems" / "crank-ocp.toml")
+    spec = problem.spec
+    setup = event_setup(spec.event, problem.vehicle)
+    ocp = replace(spec.ocp, crank_time_s=(T_CRANK, T_CRANK))
+    tr = replace(spec.transcription, N=N, solver=solver)
+    return ocp, setup, tr
+
+
+def timed_solves(ocp: TorqueOCP, setup, tr: Transcription, repeats: int) -> dict:
+    t0 = time.perf_counter()
+    nlp = build_event_nlp(ocp, setup, tr)
+    build = time.perf_counter() - t0
+    times, its, status, obj = [], [], [], []
+    for _ in range(repeats):
+        try:
+            s = solve_event_ocp(ocp, setup, tr, nlp=nlp)
+            times.append(s.stats["first_solve"]["solve_time_s"])
+            its.append(s.iterations)
+            status.append(s.status)
+            obj.append(s.objective)
+        except Exception as exc:  # noqa: BLE001 - a failed solve is a result here
+            status.append(f"failed: {getattr(exc, 'solver_status', exc)}")
+            break
+    return {"N": nlp.N, "solver": tr.solver, "build_time_s": build,
+            "jit": nlp._stage_nlp.jit_info, "solve_times_s": times,
+            "median_solve_s": statistics.median(times) if times else None,
+            "iterations": its, "status": status, "objective": obj}
+
+
+def opti_baseline(ocp: TorqueOCP, setup, tr: Transcription) -> dict:
+    """The same NLP in CasADi Opti (MX), a loop over intervals, default options."""
+    nlp = build_event_nlp(ocp, setup, replace(tr, jit=False))
+    N, nx, nv = nlp.N, nlp.nx, nlp.nv
+    grid = nlp.grid(T_CRANK, False)
+    pg = nlp.global_params()
+    # bounds and warm start exactly as hevopt uses them
+    from hevopt.ocp import _warm_start  # noqa: PLC0415
+
+    xs, t_sim, u_sim = _warm_start(nlp, T_CRANK)
+    t = nlp.node_times(grid, T_CRANK)
+    from hevopt.ocp import _interp_rows  # noqa: PLC0415
+
+    xp = _interp_rows(t, t_sim, xs)
+    U0 = _interp_rows(t[:-1], t_sim[:-1], u_sim)
+    up = np.vstack([setup.x0[-2:], U0])
+    X0 = nlp.to_ocp_state(xp, up, T_CRANK)
+    X0[0, :13] = nlp.to_ocp_state(setup.x0, setup.x0[-2:], T_CRANK)[:13]
+    v0 = nlp.pack(X0, U0)
+    x0o = nlp.to_ocp_state(setup.x0, setup.x0[-2:], T_CRANK)
+    b = nlp.bounds(grid, (T_CRANK, T_CRANK), x0o, setup.x0[-2:], None)
+    t0 = time.perf_counter()
+    opti = ca.Opti()
+    Z = opti.variable(nx + nv, N)
+    XN = opti.variable(nx)
+    P = opti.parameter(pg.size)
+    J = 0
+    for k in range(N):
+        xn, c, l, _ = nlp._stage(Z[:, k], P, ca.DM(grid["Q"][:, k]))
+        nxt = Z[:nx, k + 1] if k + 1 < N else XN
+        opti.subject_to(nxt == xn)
+        lo = b["lbg"][k * (nx + 6) + nx: (k + 1) * (nx + 6)]
+        hi = b["ubg"][k * (nx + 6) + nx: (k + 1) * (nx + 6)]
+        opti.subject_to(opti.bounded(lo, c, hi))
+        J = J + l
+    V = ca.vertcat(ca.vec(Z), XN)
+    lbx, ubx = b["lbx"], b["ubx"]
+    fin = np.isfinite(lbx) | np.isfinite(ubx)
+    idx = np.nonzero(fin)[0].tolist()
+    opti.subject_to(opti.bounded(lbx[idx], V[idx], ubx[idx]))
+    opti.minimize(J)
+    opti.set_value(P, pg)
+    opti.set_initial(V, v0)
+    opti.solver("ipopt", {}, {"print_level": 0, "sb": "yes"})
+    build = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    try:
+        sol = opti.solve()
+        status = sol.stats()["return_status"]
+        obj = float(sol.value(J))
+        its = sol.stats()["iter_count"]
+    except RuntimeError:
+        status = opti.stats()["return_status"]
+        obj = float(opti.debug.value(J))
+        its = opti.stats()["iter_count"]
+    solve = time.perf_counter() - t1
+    return {"build_time_s": build, "solve_time_s": solve, "status": status, "objective": obj,
+            "iterations": its}
+
+
+def growth(Ns: list[int], repeats: int) -> dict:
+    rows = []
+    for N in Ns:
+        ocp, setup, tr = reference(N)
+        r = timed_solves(ocp, setup, tr, repeats)
+        rows.append(r)
+        print(f"  N = {N:5d}: build {r['build_time_s']:.2f} s, median solve "
+              f"{_f(r['median_solve_s'])} s, iterations {r['iterations']}, {r['status'][-1]}",
+              flush=True)
+    ok = [(r["N"], r["median_solve_s"]) for r in rows if r["median_solve_s"]]
+    p = None
+    if len(ok) >= 2:
+        x = np.log([n for n, _ in ok])
+        y = np.log([t for _, t in ok])
+        p = float(np.polyfit(x, y, 1)[0])
+    per_it = [(r["N"], r["median_solve_s"] / statistics.median(r["iterations"]))
+              for r in rows if r["median_solve_s"] and r["iterations"]]
+    p_it = None
+    if len(per_it) >= 2:
+        p_it = float(np.polyfit(np.log([a for a, _ in per_it]), np.log([b for _, b in per_it]),
+                                1)[0])
+    return {"rows": rows, "exponent": p, "exponent_per_iteration": p_it}
+
+
+def _f(x: float | None) -> str:
+    return "-" if x is None else f"{x:.3f}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--quick", action="store_true", help="skip N = 4000 and the Opti run")
+    ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--opti-timeout", type=float, default=900.0,
+                    help="seconds after which the Opti baseline is stopped (reported as more)")
+    ap.add_argument("--opti-only", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.opti_only:  # child process of the Opti baseline: print its result as JSON
+        ocp, setup, tr = reference(1000)
+        print("OPTI " + json.dumps(opti_baseline(ocp, setup, tr)), flush=True)
+        return
+    out: dict = {"machine": {"cpus": os.cpu_count()}, "casadi": ca.__version__}
+    print("1. reference cranking OCP, N = 1000 at 1 ms, cranking time 0.5 s")
+    ocp, setup, tr = reference(1000)
+    with tempfile.TemporaryDirectory() as d:
+        old = os.environ.get("HEVOPT_JIT_CACHE")
+        os.environ["HEVOPT_JIT_CACHE"] = d
+        t0 = time.perf_counter()
+        cold = build_event_nlp(ocp, setup, tr)
+        out["cold_build_time_s"] = time.perf_counter() - t0
+        if old is None:
+            del os.environ["HEVOPT_JIT_CACHE"]
+        else:
+            os.environ["HEVOPT_JIT_CACHE"] = old
+        print(f"  cold build (compiling the stage functions): {out['cold_build_time_s']:.2f} s "
+              f"({cold._stage_nlp.jit_info})")
+    build_event_nlp(ocp, setup, tr)  # make sure the default cache is warm
+    for solver, hess in (("ipopt", "exact"), ("fatrop", "exact"), ("ipopt", "gauss-newton"),
+                         ("fatrop", "gauss-newton")):
+        o, s, t = reference(1000, solver)
+        t = replace(t, hessian=hess)
+        r = timed_solves(o, s, t, args.repeats if (solver, hess) == ("ipopt", "exact") else 1)
+        key = solver if hess == "exact" else f"{solver}_gauss_newton"
+        out[key] = r
+        print(f"  {solver:6s} ({hess:12s}): build {r['build_time_s']:.2f} s, median solve "
+              f"{_f(r['median_solve_s'])} s over {len(r['solve_times_s'])}, iterations "
+              f"{r['iterations']}, status {r['status']}", flush=True)
+    nojit = timed_solves(ocp, setup, replace(tr, jit=False), 1)
+    out["ipopt_virtual_machine"] = nojit
+    print(f"  ipopt without compiled stage functions: build {nojit['build_time_s']:.2f} s, "
+          f"solve {_f(nojit['median_solve_s'])} s", flush=True)
+    if not args.quick:
+        print("2. the same NLP in CasADi Opti (MX, default options)", flush=True)
+        import subprocess  # noqa: PLC0415
+
+        t0 = time.perf_counter()
+        try:
+            proc = subprocess.run([sys.executable, __file__, "--opti-only"], capture_output=True,
+                                  text=True, timeout=args.opti_timeout)
+            line = [ln for ln in proc.stdout.splitlines() if ln.startswith("OPTI ")]
+            ob = json.loads(line[-1][5:]) if line else {"error": proc.stderr[-500:]}
+        except subprocess.TimeoutExpired:
+            ob = {"timeout_s": time.perf_counter() - t0}
+        out["opti"] = ob
+        ours = out["ipopt"]["build_time_s"] + (out["ipopt"]["median_solve_s"] or math.inf)
+        if "solve_time_s" in ob:
+            theirs = ob["build_time_s"] + ob["solve_time_s"]
+            out["speedup_build_plus_solve"] = theirs / ours
+            out["speedup_solve"] = ob["solve_time_s"] / (out["ipopt"]["median_solve_s"]
+                                                         or math.inf)
+            print(f"  Opti: build {ob['build_time_s']:.2f} s, solve {ob['solve_time_s']:.2f} s "
+                  f"({ob['iterations']} iterations, {ob['status']}, objective "
+                  f"{ob['objective']:.6g})")
+            print(f"  speed-up of hevopt: {out['speedup_build_plus_solve']:.1f}x (build + "
+                  f"solve), {out['speedup_solve']:.1f}x (solve)")
+        elif "timeout_s" in ob:
+            out["speedup_build_plus_solve_at_least"] = ob["timeout_s"] / ours
+            print(f"  Opti: not done after {ob['timeout_s']:.0f} s (stopped); speed-up of "
+                  f"hevopt more than {out['speedup_build_plus_solve_at_least']:.0f}x")
+        else:
+            print(f"  Opti failed: {ob.get('error')}")
+    print("3. growth with N (same 1 s horizon)")
+    Ns = [250, 500, 1000, 2000] + ([] if args.quick else [4000])
+    g = growth(Ns, max(1, min(args.repeats, 3)))
+    out["growth"] = g
+    print(f"  fitted exponent t ~ N^p: p = {_f(g['exponent'])} (per iteration "
+          f"{_f(g['exponent_per_iteration'])})")
+    if args.json is not None:
+        args.json.write_text(json.dumps(out, indent=2, default=str))
+
+
+if __name__ == "__main__":
+    main()

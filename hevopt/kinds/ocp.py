@@ -1,0 +1,458 @@
+"""``kind = "torque-ocp"``: optimal MG1/MG2 torques for one engine start or stop.
+
+The OCP of :mod:`hevopt.ocp` is solved on the event plant (nominal vehicle), its torques are
+replayed by the event controller as feedforward (``ocp``) and with the transfer-path feedback
+(``ocp_feedback``), beside the paper's strategies, on the nominal and the perturbed plants;
+a sweep over the cranking time gives the Pareto front of peak |a_x| against cranking time,
+and the optimal torques are re-simulated with CVODES.
+
+Tables::
+
+    kind = "torque-ocp"
+    event = "start"                       # or "stop"
+    strategies = ["uncontrolled", "compensation", "compensation_feedback", "ocp",
+                  "ocp_feedback"]          # evaluated beside each other
+
+    [cruise]  [controller]  [simulation]  # as in kind = "event"
+    [start]                               # the event (as in kind = "event"); its ramp_time_s
+                                          # plans the warm start and the paper's strategies
+    [ocp]
+    crank_time_s = [0.4, 0.8]             # s: free within bounds, or a number (given)
+    ignition = "after-crank"              # start: fire fire_delay_s after the crank ends
+    target_rest_crank_deg = 90.0          # stop only, optional
+    [ocp.weights]    accel, jerk, torque_rate, energy       (dimensionless)
+    [ocp.limits]     wheel_torque_band_nm, battery_power_w, limit_margin, ...
+    [ocp.transcription]  method, N, rk4_steps, degree, solver, hessian, tol, max_iter
+
+    [strategy.compensation_feedback]      # gain_f / gains / tuning
+    [strategy.ocp_feedback]               # gain_f / gains / tuning
+    [robustness]                          # as in kind = "compare"
+    [pareto]
+    crank_time_s = [0.3, 0.4, 0.6, 0.8]   # optional sweep (given cranking times)
+
+Outputs: ``result.json`` (``ocp.*``, ``events.<event>.<strategy>.<metric>``, ``robustness``,
+``pareto``, ``resimulation``), ``trajectory.csv`` + ``trajectory.json`` (the lookup table of
+:func:`hevopt.ocp.write_lookup_table`), ``timeseries.npz`` and figures.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..config import Table
+from ..errors import NoSolutionError
+from ..metrics import METRIC_UNITS, EventMetrics
+from ..ocp import (
+    OCPSolution,
+    Resimulation,
+    TorqueOCP,
+    Transcription,
+    build_event_nlp,
+    ocp_feedback_strategy,
+    ocp_strategy,
+    parse_ocp_table,
+    resimulate,
+    solve_event_ocp,
+    write_lookup_table,
+)
+from ..problem import Problem, ProblemContext
+from ..results import atomic_write, save_figure, write_json
+from ..simulate import EVENTS, EventRun, EventSpec, PlantPerturbation
+from ..strategies import Strategy, known_strategies, parse_feedback_gain, strategy_kind
+from .event import KMH, _event_spec, _perturbations
+
+__all__ = ["OCPProblemSpec", "OCPResult", "parse", "solve", "summary", "write_outputs"]
+
+_OCP_STRATEGIES = ("ocp", "ocp_feedback")
+
+
+@dataclass(frozen=True)
+class OCPProblemSpec:
+    """A parsed torque-OCP problem.
+
+    Attributes
+    ----------
+    event
+        The event spec (its ramp time plans the warm start and the paper's strategies).
+    ocp
+        The OCP.
+    transcription
+        How it is solved.
+    strategies, strategy_options
+        Strategies evaluated beside each other and their parsed options.
+    perturbations
+        Plants of the robustness study.
+    pareto_crank_times_s
+        Cranking times of the Pareto sweep (empty for none).
+    """
+
+    event: EventSpec
+    ocp: TorqueOCP
+    transcription: Transcription
+    strategies: tuple[str, ...]
+    strategy_options: Mapping[str, Any]
+    perturbations: tuple[PlantPerturbation, ...]
+    pareto_crank_times_s: tuple[float, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"event": self.event, "ocp": self.ocp, "transcription": self.transcription,
+                "strategies": list(self.strategies),
+                "robustness": [p.to_dict() for p in self.perturbations],
+                "pareto_crank_times_s": list(self.pareto_crank_times_s)}
+
+
+def parse(t: Table, ctx: ProblemContext) -> OCPProblemSpec:
+    """Validate a torque-OCP problem's tables."""
+    event = t.string("event", choices=EVENTS)
+    names = t.strings("strategies", ("compensation_feedback", "ocp", "ocp_feedback"))
+    if len(set(names)) != len(names):
+        raise t.error("strategies", list(names), "each strategy once")
+    for n in names:
+        if n not in known_strategies():
+            raise t.error("strategies", list(names),
+                          "allowed: " + ", ".join(repr(s) for s in known_strategies()))
+    st = t.table("strategy", None)
+    options: dict[str, Any] = {}
+    for n in names:
+        sub = st.table(n, None) if st is not None else None
+        if n == "ocp":
+            if sub is not None:
+                sub.done()
+            options[n] = None
+        elif n == "ocp_feedback":
+            options[n] = parse_feedback_gain(sub, ctx, n)
+        else:
+            options[n] = strategy_kind(n, ctx.file, "strategies").parse(sub, ctx)
+    if st is not None:
+        st.done()
+    cr = t.table("cruise")
+    assert cr is not None
+    cruise = dict(speed_m_s=cr.number("speed_kmh", positive=True) * KMH,
+                  rolling_resistance=cr.number("rolling_resistance", nonnegative=True),
+                  drag_area_m2=cr.number("drag_area_m2", nonnegative=True),
+                  air_density_kg_m3=cr.number("air_density_kg_m3", positive=True))
+    cr.done()
+    c = t.table("controller")
+    assert c is not None
+    ctrl = dict(control_period_s=c.number("control_period_s", lo=1e-5, hi=0.02),
+                delay_periods=c.integer("delay_periods", lo=0, hi=1),
+                speed_loop_hz=c.number("speed_loop_hz", nonnegative=True, hi=50.0),
+                speed_loop_damping=c.number("speed_loop_damping", positive=True),
+                lead_compensation=c.boolean("lead_compensation", False))
+    c.done()
+    sim = t.table("simulation", None)
+    substeps = 2
+    if sim is not None:
+        substeps = sim.integer("substeps", 2, lo=1, hi=64)
+        sim.done()
+    et = t.table(event, None)
+    if et is None:
+        raise t.error(event, "<missing>", f"a table [{event}] describing the {event} event is "
+                      "needed")
+    spec = _event_spec(et, event, cruise, ctrl, substeps)
+    other = "stop" if event == "start" else "start"
+    if t.has(other):
+        raise t.error(other, t.raw(other), f"the problem solves the '{event}' event only")
+    ot = t.table("ocp")
+    assert ot is not None
+    fields = parse_ocp_table(ot, event)
+    ot.done()
+    tr = fields.pop("transcription")
+    ct = fields.pop("crank_time_s", (spec.ramp_time_s, spec.ramp_time_s))
+    if ct[1] >= spec.duration_s:
+        raise ot.error("crank_time_s", list(ct), f"a cranking time shorter than the event's "
+                       f"duration_s ({spec.duration_s:g} s) is expected")
+    ocp = TorqueOCP(event=event, crank_time_s=ct, **fields)
+    if tr.N is not None:
+        h = (spec.pre_time_s + spec.duration_s) / tr.N
+        if ct[0] < 3 * h:
+            raise ot.error("crank_time_s", list(ct), f"at least 3 intervals of {h * 1e3:.3g} ms "
+                           "(N) are expected in the cranking time")
+    perturbations = _perturbations(t.table("robustness", None))
+    pt = t.table("pareto", None)
+    sweep: tuple[float, ...] = ()
+    if pt is not None:
+        sweep = tuple(sorted(pt.numbers("crank_time_s", positive=True, min_length=1)))
+        if sweep[-1] >= spec.duration_s:
+            raise pt.error("crank_time_s", list(sweep), "cranking times shorter than the "
+                           f"event's duration_s ({spec.duration_s:g} s) are expected")
+        pt.done()
+    return OCPProblemSpec(event=spec, ocp=ocp, transcription=tr, strategies=tuple(names),
+                          strategy_options=options, perturbations=perturbations,
+                          pareto_crank_times_s=sweep)
+
+
+@dataclass(frozen=True)
+class OCPResult:
+    """Result of a torque-OCP problem; ``to_dict()`` is what ``result.json`` holds.
+
+    Attributes
+    ----------
+    solution
+        The optimal torques (:class:`hevopt.ocp.OCPSolution`).
+    runs
+        Nominal event runs by strategy (time series and metrics).
+    robustness
+        Metrics by strategy and plant label (``nominal`` included).
+    pareto
+        Sweep points: cranking time, status, objective, peak |a_x| of ``ocp`` replayed on the
+        nominal plant, MG1 and battery peak power, binding constraints.
+    resimulation
+        The optimal torques re-simulated with CVODES.
+    """
+
+    problem: Problem
+    status: str
+    solution: OCPSolution
+    runs: Mapping[str, EventRun]
+    robustness: Mapping[str, Mapping[str, EventMetrics]]
+    pareto: tuple[Mapping[str, Any], ...]
+    resimulation: Resimulation | None
+    setup: Any = None
+    stats: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def event(self) -> str:
+        return self.solution.ocp.event
+
+    def to_dict(self) -> dict[str, Any]:
+        sol = self.solution
+        ev = self.event
+        ocp = {"status": sol.status, "objective": sol.objective, "iterations": sol.iterations,
+               "build_time_s": sol.build_time_s, "solve_time_s": sol.solve_time_s,
+               "solver": sol.solver, "N": sol.N, "crank_time_s": sol.crank_time_s,
+               "transcription": sol.transcription, "problem": sol.ocp.to_dict(),
+               "stats": dict(sol.stats)}
+        events = {ev: {name: run.metrics.to_dict() for name, run in self.runs.items()}}
+        rob = {ev: {name: {lb: m.to_dict() for lb, m in by.items()}
+                    for name, by in self.robustness.items()}}
+        return {"kind": "torque-ocp", "status": self.status, "problem": self.problem.to_dict(),
+                "ocp": ocp, "metric_units": dict(METRIC_UNITS), "events": events,
+                "robustness": rob, "targets": self.targets(),
+                "strategies": {n: r.strategy.to_dict() for n, r in self.runs.items()},
+                "pareto": list(self.pareto),
+                "resimulation": None if self.resimulation is None else self.resimulation,
+                "trajectory": {"csv": "trajectory.csv", "json": "trajectory.json"},
+                "timeseries": {"file": "timeseries.npz",
+                               "key": "<strategy>.<signal>; time in t_s"},
+                "stats": dict(self.stats)}
+
+    def targets(self) -> dict[str, Any]:
+        """The issue's targets for ``ocp_feedback`` against ``compensation_feedback``."""
+        if "ocp_feedback" not in self.robustness or "compensation_feedback" not in \
+                self.robustness:
+            return {}
+        ours = self.robustness["ocp_feedback"]
+        ref = self.robustness["compensation_feedback"]
+        out: dict[str, Any] = {}
+        for label, m in ours.items():
+            pk = m.peak_abs_accel
+            rp = ref[label].peak_abs_accel
+            if label == "nominal":
+                ok = pk <= 0.5 * rp and pk <= 0.15
+                rule = "<= half of compensation_feedback and <= 0.15 m/s^2"
+            else:
+                ok = pk <= rp and pk <= 0.25
+                rule = "<= compensation_feedback and <= 0.25 m/s^2"
+            out[label] = {"ocp_feedback": pk, "compensation_feedback": rp, "rule": rule,
+                          "met": bool(ok)}
+        return out
+
+
+def _strategy(name: str, spec: OCPProblemSpec, sol: OCPSolution, setup: Any) -> Strategy:
+    if name == "ocp":
+        return ocp_strategy(sol, setup)
+    if name == "ocp_feedback":
+        return ocp_feedback_strategy(sol, setup, spec.strategy_options[name].resolve())
+    return strategy_kind(name).build(spec.strategy_options[name], setup)
+
+
+def _eval_setup(plan: Any, sol: OCPSolution) -> Any:
+    """The setup the strategies are simulated on: for a start, the ramp (and so the ignition)
+    at the OCP's cranking time; for a stop, the planned one (the fuel cut is at t = 0)."""
+    from ..simulate import with_spec
+
+    if plan.spec.event == "start" and abs(plan.spec.ramp_time_s - sol.crank_time_s) > 1e-12:
+        return with_spec(plan, ramp_time_s=sol.crank_time_s)
+    return plan
+
+
+def solve(problem: Problem, *, progress: bool = False) -> OCPResult:
+    """Solve the OCP, replay it beside the other strategies, sweep, re-simulate."""
+    from ..simulate import NOMINAL, event_setup, run_event
+
+    spec: OCPProblemSpec = problem.spec
+    t0 = time.perf_counter()
+    plan = event_setup(spec.event, problem.vehicle)
+    nlp = build_event_nlp(spec.ocp, plan, spec.transcription)
+    if progress:
+        print(f"  torque OCP ({spec.ocp.event}): N = {nlp.N}, {spec.transcription.method}, "
+              f"{spec.transcription.solver}; NLP built in {nlp.build_time_s:.2f} s", flush=True)
+    sol = solve_event_ocp(spec.ocp, plan, spec.transcription, nlp=nlp, progress=progress)
+    if progress:
+        print(f"  solved: {sol.status}, objective {sol.objective:.6g}, {sol.iterations} "
+              f"iterations, {sol.solve_time_s:.2f} s; cranking time {sol.crank_time_s:.3f} s",
+              flush=True)
+    setup = _eval_setup(plan, sol)
+    runs: dict[str, EventRun] = {}
+    robustness: dict[str, dict[str, EventMetrics]] = {}
+    for name in spec.strategies:
+        strategy = _strategy(name, spec, sol, setup)
+        run = run_event(setup, strategy, NOMINAL)
+        runs[name] = run
+        by = {"nominal": run.metrics}
+        for pert in spec.perturbations:
+            by[pert.label] = run_event(setup, strategy, pert).metrics
+        robustness[name] = by
+        if progress:
+            print(f"  {name:22s} peak |a_x| {run.metrics.peak_abs_accel:.3f} m/s^2", flush=True)
+    resim = resimulate(sol, nlp)
+    pareto: list[dict[str, Any]] = []
+    for T in spec.pareto_crank_times_s:
+        row: dict[str, Any] = {"crank_time_s": T}
+        try:
+            try:
+                s = solve_event_ocp(spec.ocp, plan, spec.transcription, nlp=nlp,
+                                    crank_time_s=(T, T))
+            except NoSolutionError as first:
+                if first.solver_status and "Infeasible" in first.solver_status:
+                    raise
+                # the compensation strategy's warm start was not good enough: start again
+                # from the optimal solution
+                s = solve_event_ocp(spec.ocp, plan, spec.transcription, nlp=nlp,
+                                    crank_time_s=(T, T), warm=sol)
+        except NoSolutionError as exc:
+            row.update(status="no solution", message=str(exc),
+                       solver_status=exc.solver_status)
+            pareto.append(row)
+            if progress:
+                print(f"  pareto T = {T:.3f} s: no solution", flush=True)
+            continue
+        st = _eval_setup(plan, s)
+        r = run_event(st, ocp_strategy(s, st), NOMINAL)
+        win = s.t_s[:-1] >= 0
+        row.update(status=s.status, objective=s.objective, iterations=s.iterations,
+                   solve_time_s=s.solve_time_s,
+                   peak_abs_accel=r.metrics.peak_abs_accel,
+                   planned_peak_abs_accel=float(np.max(np.abs(s.outputs["a_x"][win]))),
+                   mg1_peak_power_w=r.metrics.mg1_peak_power_w,
+                   battery_peak_power_w=r.metrics.battery_peak_power_w,
+                   duration_s=r.metrics.duration_s,
+                   binding=[b["constraint"] for b in s.stats.get("binding", [])])
+        pareto.append(row)
+        if progress:
+            print(f"  pareto T = {T:.3f} s: peak |a_x| {row['peak_abs_accel']:.4f} m/s^2, "
+                  f"MG1 {row['mg1_peak_power_w'] / 1e3:.1f} kW", flush=True)
+    stats = {"wall_time_s": time.perf_counter() - t0}
+    return OCPResult(problem=problem, status="solved", solution=sol, runs=runs,
+                     robustness=robustness, pareto=tuple(pareto), resimulation=resim,
+                     setup=setup, stats=stats)
+
+
+TIMESERIES = ("a_x", "jerk", "w_e", "w_ref", "w_mg1", "w_mg2", "theta_e", "T_shaft", "T_mg1",
+              "T_mg2", "T1_cmd", "T2_cmd", "P_mg1", "P_mg2", "fired")
+
+
+def write_timeseries(result: OCPResult, path: Path) -> Path:
+    """Nominal runs' time series: ``t_s`` and ``<strategy>.<signal>`` (SI units)."""
+    arrays: dict[str, np.ndarray] = {}
+    first = next(iter(result.runs.values()))
+    arrays["t_s"] = first.t_s
+    for name, run in result.runs.items():
+        for sig in TIMESERIES:
+            arrays[f"{name}.{sig}"] = np.asarray(run.signals[sig], dtype=float)
+    arrays["meta"] = np.array(json.dumps({"problem": result.problem.name,
+                                          "key": "<strategy>.<signal>; time in t_s"}))
+
+    def writer(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+
+    return atomic_write(path, writer)
+
+
+def write_outputs(result: OCPResult, out: Path, *, figures: bool = True) -> list[Path]:
+    out = Path(out)
+    written = [write_json(out / "result.json", result)]
+    written += write_lookup_table(result.solution, result.setup, out / "trajectory.csv",
+                                  out / "trajectory.json")
+    written.append(write_timeseries(result, out / "timeseries.npz"))
+    if figures:
+        from ..plots.ocp import (
+            limits_figure,
+            pareto_figure,
+            strategies_figure,
+            torques_figure,
+        )
+
+        written.append(save_figure(torques_figure(result), out / "ocp_torques.png"))
+        written.append(save_figure(limits_figure(result), out / "ocp_limits.png"))
+        written.append(save_figure(strategies_figure(result), out / "ocp_strategies.png"))
+        if result.pareto:
+            written.append(save_figure(pareto_figure(result), out / "ocp_pareto.png"))
+    return written
+
+
+def _fmt(x: float | None, spec: str) -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def summary(result: OCPResult) -> str:
+    """Solver statistics, the strategies' metrics, the robustness table, the Pareto table."""
+    s = result.solution
+    lines = [f"{result.problem.name}: torque-ocp ({s.ocp.event}), {result.status}",
+             f"  OCP: {s.status}, objective {s.objective:.6g}, {s.iterations} iterations, "
+             f"{s.solver}, N = {s.N}, build {s.build_time_s:.2f} s, solve {s.solve_time_s:.2f} s,"
+             f" cranking time {s.crank_time_s:.3f} s"]
+    if "free_crank_time_s" in s.stats:
+        lines.append(f"  free cranking time {s.stats['free_crank_time_s']:.4f} s, "
+                     f"rounded to the controller grid and polished")
+    rs = result.resimulation
+    if rs is not None:
+        lines.append(f"  re-simulated with {rs.integrator}: objective {rs.objective:.6g} "
+                     f"(rel. error {rs.objective_rel_error:.1e}), worst constraint "
+                     f"{rs.worst_constraint} violation {rs.constraint_violation:.1e}")
+    lines.append(f"  {'strategy':22s} {'peak|a_x|':>9s} {'p2p':>6s} {'rms':>6s} {'VDV':>6s} "
+                 f"{'jerk':>6s} {'time':>5s} {'P_MG1':>6s} {'P_bat':>6s} {'E_MG1':>6s}")
+    lines.append(f"  {'':22s} {'m/s^2':>9s} {'m/s^2':>6s} {'m/s^2':>6s} {'':>6s} "
+                 f"{'m/s^3':>6s} {'s':>5s} {'kW':>6s} {'kW':>6s} {'kJ':>6s}")
+    for name, run in result.runs.items():
+        m = run.metrics
+        lines.append(f"  {name:22s} {m.peak_abs_accel:9.4f} {m.p2p_accel:6.3f} "
+                     f"{m.rms_accel:6.4f} {m.vdv:6.4f} {m.peak_jerk:6.2f} "
+                     f"{_fmt(m.duration_s, '5.2f')} {m.mg1_peak_power_w / 1e3:6.1f} "
+                     f"{m.battery_peak_power_w / 1e3:6.1f} {m.mg1_energy_j / 1e3:6.2f}")
+    labels = list(next(iter(result.robustness.values())))
+    if len(labels) > 1:
+        lines.append("  robustness, peak |a_x| (m/s^2); controllers designed on the nominal "
+                     "plant:")
+        lines.append(f"  {'strategy':22s} " + " ".join(f"{lb:>10s}" for lb in labels))
+        for name, by in result.robustness.items():
+            lines.append(f"  {name:22s} " + " ".join(f"{by[lb].peak_abs_accel:10.4f}"
+                                                    for lb in labels))
+    tg = result.targets()
+    if tg:
+        met = [lb for lb, v in tg.items() if v["met"]]
+        missed = [lb for lb, v in tg.items() if not v["met"]]
+        lines.append(f"  targets met on: {', '.join(met) or 'none'}"
+                     + (f"; missed on: {', '.join(missed)}" if missed else ""))
+    if result.pareto:
+        lines.append("  Pareto sweep (ocp replayed on the nominal plant):")
+        lines.append(f"  {'T_crank':>8s} {'status':>26s} {'peak|a_x|':>9s} {'P_MG1':>6s} "
+                     f"{'P_bat':>6s} {'objective':>10s}")
+        for r in result.pareto:
+            if "peak_abs_accel" in r:
+                lines.append(f"  {r['crank_time_s']:8.3f} {r['status']:>26s} "
+                             f"{r['peak_abs_accel']:9.4f} {r['mg1_peak_power_w'] / 1e3:6.1f} "
+                             f"{r['battery_peak_power_w'] / 1e3:6.1f} {r['objective']:10.4g}")
+            else:
+                lines.append(f"  {r['crank_time_s']:8.3f} {r['status']:>26s}   ({r['message']})")
+    return "\n".join(lines)
+

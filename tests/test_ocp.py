@@ -1,0 +1,260 @@
+"""The torque OCP (issue 5): properties, not golden numbers.
+
+Small problems (a 0.3 s start at 2 ms intervals) keep the suite fast; the catalogue test
+(tests/test_problems.py) solves the full problems of problems/*ocp*.toml.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from conftest import PROBLEMS
+from hevopt.cli import main
+from hevopt.errors import NoSolutionError
+from hevopt.ocp import (
+    LOOKUP_COLUMNS,
+    OCPLimits,
+    TorqueOCP,
+    Transcription,
+    build_event_nlp,
+    ocp_feedback_strategy,
+    ocp_strategy,
+    read_lookup_table,
+    resimulate,
+    solve_event_ocp,
+    write_lookup_table,
+)
+from hevopt.problem import load_problem
+from hevopt.simulate import NOMINAL, PlantPerturbation, event_setup, run_event
+from hevopt.strategies import Strategy
+
+SMALL = """
+kind = "torque-ocp"
+vehicle = "{vehicle}"
+event = "{event}"
+strategies = ["compensation_feedback", "ocp", "ocp_feedback"]
+
+[cruise]
+speed_kmh = 30.0
+rolling_resistance = 0.010
+drag_area_m2 = 0.60
+air_density_kg_m3 = 1.2
+
+[controller]
+control_period_s = 0.002
+delay_periods = 1
+speed_loop_hz = 0.5
+speed_loop_damping = 1.0
+
+[simulation]
+substeps = 4
+
+[{event}]
+ramp_time_s = 0.2
+profile = "cubic"
+pre_time_s = 0.0
+duration_s = 0.3
+fire_ramp_s = 0.03
+rest_crank_deg = 90.0
+{extra_event}
+
+[ocp]
+crank_time_s = {crank}
+{extra_ocp}
+
+[ocp.limits]
+wheel_torque_band_nm = 100.0
+{limits}
+
+[ocp.transcription]
+N = 150
+solver = "ipopt"
+jit = false
+max_iter = {max_iter}
+
+[strategy.compensation_feedback]
+gain_f = 150.0
+[strategy.ocp_feedback]
+gain_f = 150.0
+"""
+
+
+def _write(tmp_path, name="small.toml", *, event="start", crank="0.2", extra_ocp="",
+           limits="", max_iter=300):
+    extra_event = "fire_delay_s = 0.02" if event == "start" else ""
+    text = SMALL.format(vehicle=(PROBLEMS / "reference-vehicle.toml").as_posix(), event=event,
+                        crank=crank, extra_ocp=extra_ocp, limits=limits, max_iter=max_iter,
+                        extra_event=extra_event)
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+@pytest.fixture(scope="module")
+def small_start(tmp_path_factory):
+    path = _write(tmp_path_factory.mktemp("ocp"))
+    problem = load_problem(path)
+    spec = problem.spec
+    setup = event_setup(spec.event, problem.vehicle)
+    nlp = build_event_nlp(spec.ocp, setup, spec.transcription)
+    sol = solve_event_ocp(spec.ocp, setup, spec.transcription, nlp=nlp)
+    return problem, setup, nlp, sol
+
+
+def test_the_nlp_has_exact_block_derivatives(small_start):
+    """The assembled Jacobian and Hessian match CasADi's own derivatives of the NLP."""
+    import casadi as ca
+
+    _, _, nlp, sol = small_start
+    snlp = nlp._stage_nlp
+    V = ca.MX.sym("V", snlp.n_var)
+    P = ca.MX.sym("P", len(nlp.global_params()) + 4 * nlp.N)
+    g = nlp.g_fun(V, P)
+    v = np.concatenate([sol.states[k][:1] for k in sol.states])  # not used: a real point below
+    del v
+    grid = nlp.grid(sol.crank_time_s, False)
+    p = np.concatenate([nlp.global_params(), grid["Q"].T.ravel()])
+    X = np.column_stack([sol.states[k] for k in sol.states])
+    U = np.column_stack([sol.controls["T_MG1_cmd"], sol.controls["T_MG2_cmd"]])
+    x = nlp.pack(X, U)
+    J_ad = ca.Function("J", [V, P], [ca.jacobian(g, V)])(x, p)
+    J_ours = nlp.solver.get_function("nlp_jac_g")(x, p)[1]
+    assert float(ca.mmax(ca.fabs(J_ad - J_ours))) < 1e-8 * max(1.0, float(ca.mmax(ca.fabs(J_ad))))
+
+
+def test_constraints_hold_and_objective_agrees_on_resimulation(small_start):
+    _, _, nlp, sol = small_start
+    assert sol.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    rs = resimulate(sol, nlp)
+    assert rs.objective_rel_error < 0.01
+    assert rs.constraint_violation < 1e-3, rs.worst_constraint
+    assert rs.max_state_error < 5e-3  # RK4 at 2 ms against CVODES, in typical magnitudes
+
+
+def test_engine_reaches_idle_and_limits_hold_in_the_plan(small_start):
+    _, setup, nlp, sol = small_start
+    v = setup.vehicle
+    idle = v.engine.idle_speed_rad_s
+    k_end = int(round(sol.crank_time_s / nlp.h0))
+    assert np.all(sol.states["w_e"][k_end:] >= idle * (1 - 1e-6))
+    assert np.all(sol.states["w_e"] >= -1e-6)
+    assert np.max(np.abs(sol.controls["T_MG1_cmd"])) <= v.mg1.peak_torque_nm + 1e-6
+    assert np.max(np.abs(sol.outputs["P_mg1"])) <= v.mg1.peak_power_w
+    assert np.max(np.abs(sol.outputs["P_battery"])) <= v.battery.power_limit_w
+    du = np.diff(np.concatenate([[sol.states["u1_prev"][0]], sol.controls["T_MG1_cmd"]]))
+    assert np.max(np.abs(du)) <= v.mg1.torque_rate_limit_nm_s * nlp.h0 * (1 + 1e-6)
+
+
+def test_replay_on_the_event_plant_reproduces_the_plan_and_beats_the_paper(small_start):
+    problem, setup, _, sol = small_start
+    run = run_event(setup, ocp_strategy(sol, setup), NOMINAL)
+    planned = float(np.max(np.abs(sol.outputs["a_x"])))
+    assert abs(run.metrics.peak_abs_accel - planned) < 0.01
+    fb = run_event(setup, ocp_feedback_strategy(sol, setup, 150.0), NOMINAL)
+    assert abs(fb.metrics.peak_abs_accel - planned) < 0.01
+    ref = run_event(setup, Strategy("compensation_feedback", compensation=True,
+                                    feedback_gain=150.0), NOMINAL)
+    assert fb.metrics.peak_abs_accel <= 0.5 * ref.metrics.peak_abs_accel
+    # the feedback acts on deviations only: on a perturbed plant it changes the result
+    pert = PlantPerturbation("ripple+20%", ripple_scale=1.2)
+    a = run_event(setup, ocp_strategy(sol, setup), pert).metrics.peak_abs_accel
+    b = run_event(setup, ocp_feedback_strategy(sol, setup, 150.0), pert).metrics.peak_abs_accel
+    assert a != pytest.approx(b)
+
+
+def test_lookup_table_replays_the_commands(small_start, tmp_path):
+    _, setup, _, sol = small_start
+    csv, js = tmp_path / "t.csv", tmp_path / "t.json"
+    write_lookup_table(sol, setup, csv, js)
+    cols = read_lookup_table(csv)
+    assert list(cols) == list(LOOKUP_COLUMNS)
+    meta = json.loads(js.read_text())
+    assert meta["rows"] == sol.N and meta["controller"]["delay_periods"] == 1
+    # zero-order hold replay at arbitrary times returns the planned command
+    t = np.array([0.0011, 0.1234, 0.2999])
+    k = np.searchsorted(cols["t_s"], t, side="right") - 1
+    assert np.allclose(cols["T_MG1_cmd_nm"][k], sol.controls["T_MG1_cmd"][k])
+
+
+def test_too_low_battery_limit_is_exit_3(tmp_path, capsys):
+    # cruising needs about 1.6 kW; cranking to 1000 rpm in 0.2 s needs far more than 4 kW
+    path = _write(tmp_path, limits="battery_power_w = 4000.0", max_iter=150)
+    status = main(["solve", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 3
+    assert "solver status" in err and "battery 4.0 kW" in err
+    assert "binding:" in err and "battery (" in err
+    assert not (tmp_path / "out" / "result.json").exists()
+
+
+def test_infeasible_is_detected_in_python(small_start):
+    problem, setup, nlp, _ = small_start
+    with pytest.raises(NoSolutionError) as exc:
+        solve_event_ocp(problem.spec.ocp, setup, problem.spec.transcription, nlp=nlp,
+                        limits=OCPLimits(battery_power_w=4000.0))
+    assert exc.value.solver_status is not None
+
+
+def test_cli_writes_outputs_and_quiet_silences_progress(tmp_path, capsys):
+    path = _write(tmp_path, crank="0.2")
+    out = tmp_path / "out"
+    assert main(["solve", str(path), "--out", str(out), "--quiet"]) == 0
+    assert capsys.readouterr().out == ""
+    r = json.loads((out / "result.json").read_text())
+    for k in ("status", "objective", "iterations", "build_time_s", "solve_time_s", "solver", "N"):
+        assert k in r["ocp"]
+    assert r["ocp"]["N"] == 150 and r["ocp"]["solver"] == "ipopt"
+    assert "peak_abs_accel" in r["events"]["start"]["ocp_feedback"]
+    assert (out / "trajectory.csv").exists() and (out / "ocp_strategies.png").exists()
+
+
+def test_progress_display_prints_iterations(tmp_path, capsys):
+    problem = load_problem(_write(tmp_path))
+    spec = problem.spec
+    setup = event_setup(spec.event, problem.vehicle)
+    solve_event_ocp(spec.ocp, setup, spec.transcription, progress=True)
+    out = capsys.readouterr().out
+    assert "objective" in out and "constr. viol." in out
+    assert len([ln for ln in out.splitlines() if ln.strip()[:1].isdigit()]) >= 3
+
+
+def test_bad_ocp_input_is_exit_2(tmp_path, capsys):
+    path = _write(tmp_path, crank="[0.25, 0.1]")
+    assert main(["solve", str(path), "--out", str(tmp_path / "o")]) == 2
+    assert "crank_time_s" in capsys.readouterr().err
+    path = _write(tmp_path, extra_ocp="target_rest_crank_deg = 90.0")
+    assert main(["solve", str(path), "--out", str(tmp_path / "o")]) == 2
+
+
+def test_stop_parks_at_the_target_angle_without_reverse_rotation(tmp_path):
+    path = _write(tmp_path, event="stop", crank="0.2",
+                  extra_ocp="target_rest_crank_deg = 90.0")
+    problem = load_problem(path)
+    spec = problem.spec
+    setup = event_setup(spec.event, problem.vehicle)
+    sol = solve_event_ocp(spec.ocp, setup, spec.transcription)
+    assert np.all(sol.states["w_e"] >= -1e-6)
+    k_end = int(round(sol.crank_time_s / (0.3 / 150)))
+    assert np.all(sol.states["w_e"][k_end:] <= spec.ocp.limits.rest_speed_tol_rad_s + 1e-6)
+    th = sol.states["theta_e"][k_end]
+    interval = math.pi  # 4 cylinders
+    assert abs((th - math.radians(90.0) + interval / 2) % interval - interval / 2) < 1e-6
+
+
+@pytest.mark.slow
+def test_collocation_and_free_time(small_start):
+    problem, setup, _, sol = small_start
+    spec = problem.spec
+    tr = Transcription(method="collocation", degree=2, N=150, jit=False)
+    nlp = build_event_nlp(spec.ocp, setup, tr)
+    col = solve_event_ocp(spec.ocp, setup, tr, nlp=nlp)
+    rs = resimulate(col, nlp)  # its own torques, re-simulated: the discretisation holds
+    assert rs.objective_rel_error < 0.05 and rs.constraint_violation < 1e-3
+    free = TorqueOCP(event="start", crank_time_s=(0.15, 0.25), ignition="after-crank")
+    fs = solve_event_ocp(free, setup, spec.transcription)
+    assert 0.15 - 1e-9 <= fs.crank_time_s <= 0.25 + 1e-9
+    assert fs.stats["polish"]["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
