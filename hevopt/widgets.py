@@ -31,7 +31,7 @@ from .errors import NoSolutionError
 from .params import TwoMassParams, VehicleParams
 from .problem import Problem, load_problem
 
-__all__ = ["TuningPanel", "TuningSession", "TuningState"]
+__all__ = ["OcpPanel", "TuningPanel", "TuningSession", "TuningState"]
 
 _FREQ_HZ = np.geomspace(0.5, 40.0, 300)
 
@@ -454,3 +454,139 @@ class TuningPanel:
                  "l_settle", "l_ev0", "l_ev1"]
         return {n[2:]: tuple(np.asarray(a, dtype=float).copy()
                              for a in getattr(self, n).get_data()) for n in names}
+
+
+class OcpPanel:
+    """Limits and weights of a torque-OCP problem as controls; solve with a progress display.
+
+    Parameters
+    ----------
+    problem_file
+        A ``kind = "torque-ocp"`` problem (``crank-ocp.toml`` or ``stop-ocp.toml``).
+
+    :meth:`solve` solves the problem as the controls set it, printing the solver's progress
+    into :attr:`progress`, then shows all strategies overlaid, the torques and powers against
+    their limits and, when the sweep is on, the Pareto front of peak |a_x| against cranking
+    time. :attr:`result` is the :class:`hevopt.kinds.ocp.OCPResult`.
+    """
+
+    def __init__(self, problem_file: str | Path) -> None:
+        import ipywidgets as W
+
+        self.problem = load_problem(problem_file)
+        if self.problem.kind != "torque-ocp":
+            from .errors import ProblemError
+
+            raise ProblemError(problem_file, "kind", self.problem.kind,
+                               "a torque-ocp problem is expected")
+        spec = self.problem.spec
+        ocp = spec.ocp
+        lim, w = ocp.limits, ocp.weights
+        battery = (lim.battery_power_w if lim.battery_power_w is not None
+                   else self.problem.vehicle.battery.power_limit_w)
+        style = {"description_width": "170px"}
+        lay = W.Layout(width="460px")
+        lo, hi = ocp.crank_time_s
+        self.controls = {
+            "battery_power_kw": W.FloatSlider(value=battery / 1e3, min=2.0, max=60.0, step=0.5,
+                                              description="battery limit (kW)", style=style,
+                                              layout=lay),
+            "wheel_torque_band_nm": W.FloatSlider(value=lim.wheel_torque_band_nm, min=10.0,
+                                                  max=400.0, step=5.0,
+                                                  description="wheel torque band (N m)",
+                                                  style=style, layout=lay),
+            "crank_time_s": W.FloatRangeSlider(value=(lo, hi), min=0.2, max=1.5, step=0.01,
+                                               description=("cranking time (s)"
+                                                            if ocp.event == "start"
+                                                            else "run-down time (s)"),
+                                               style=style, layout=lay),
+            "accel": W.FloatLogSlider(value=w.accel, base=10, min=-3, max=2,
+                                      description="weight: accel", style=style, layout=lay),
+            "jerk": W.FloatLogSlider(value=w.jerk, base=10, min=-6, max=0,
+                                     description="weight: jerk", style=style, layout=lay),
+            "torque_rate": W.FloatLogSlider(value=w.torque_rate, base=10, min=-6, max=0,
+                                            description="weight: torque rate", style=style,
+                                            layout=lay),
+            "energy": W.FloatLogSlider(value=w.energy, base=10, min=-7, max=0,
+                                       description="weight: energy", style=style, layout=lay),
+            "robustness": W.Checkbox(value=False, description="perturbed plants too"),
+            "pareto": W.Checkbox(value=bool(spec.pareto_crank_times_s),
+                                 description="Pareto sweep over cranking time"),
+        }
+        self.solve_button = W.Button(description="solve")
+        self.solve_button.on_click(lambda _b: self.solve())
+        self.progress = W.Output(layout=W.Layout(max_height="220px", overflow="auto"))
+        self.status = W.HTML()
+        self.images = {k: W.Image(format="png") for k in ("strategies", "limits", "torques",
+                                                           "pareto")}
+        self.result: Any = None
+        self.widget = W.VBox([W.VBox(list(self.controls.values())),
+                              W.HBox([self.solve_button, self.status]), self.progress,
+                              W.HBox([self.images["strategies"], self.images["limits"]]),
+                              W.HBox([self.images["torques"], self.images["pareto"]])])
+
+    def set(self, **values: Any) -> None:
+        """Set controls by name, as a user would."""
+        for k, v in values.items():
+            self.controls[k].value = v
+
+    def problem_for_controls(self) -> Problem:
+        """The problem as the controls set it."""
+        from .ocp import OCPWeights
+
+        c = {k: w.value for k, w in self.controls.items()}
+        spec = self.problem.spec
+        lo, hi = c["crank_time_s"]
+        ocp = replace(spec.ocp, crank_time_s=(float(lo), float(hi)),
+                      weights=OCPWeights(accel=c["accel"], jerk=c["jerk"],
+                                         torque_rate=c["torque_rate"], energy=c["energy"]),
+                      limits=replace(spec.ocp.limits,
+                                     battery_power_w=1e3 * float(c["battery_power_kw"]),
+                                     wheel_torque_band_nm=float(c["wheel_torque_band_nm"])))
+        spec = replace(spec, ocp=ocp,
+                       perturbations=spec.perturbations if c["robustness"] else (),
+                       pareto_crank_times_s=(spec.pareto_crank_times_s if c["pareto"] else ()))
+        return replace(self.problem, spec=spec)
+
+    def solve(self) -> Any:
+        """Solve with the controls' settings; returns the result (``None`` if there is none)."""
+        from .kinds.ocp import solve
+
+        self.progress.clear_output()
+        self.status.value = "solving..."
+        t0 = time.perf_counter()
+        with self.progress:
+            try:
+                self.result = solve(self.problem_for_controls(), progress=True)
+            except NoSolutionError as exc:
+                self.result = None
+                self.status.value = f"<b>no solution:</b> {exc}"
+                return None
+        r = self.result
+        self.status.value = (f"{r.solution.status}: objective {r.solution.objective:.4g}, "
+                             f"{r.solution.iterations} iterations, cranking time "
+                             f"{r.solution.crank_time_s:.3f} s ({time.perf_counter() - t0:.1f} s)")
+        self._show()
+        return r
+
+    def _show(self) -> None:
+        from .plots.ocp import limits_figure, pareto_figure, strategies_figure, torques_figure
+
+        r = self.result
+        figs = {"strategies": strategies_figure(r), "limits": limits_figure(r),
+                "torques": torques_figure(r)}
+        if r.pareto:
+            figs["pareto"] = pareto_figure(r)
+        for k, img in self.images.items():
+            if k in figs:
+                buf = io.BytesIO()
+                figs[k].savefig(buf, format="png", dpi=70)
+                img.value = buf.getvalue()
+            else:
+                img.value = b""
+
+    def peaks(self) -> dict[str, float]:
+        """Peak |a_x| (m/s^2) by strategy on the nominal plant, from the last solve."""
+        if self.result is None:
+            return {}
+        return {n: run.metrics.peak_abs_accel for n, run in self.result.runs.items()}

@@ -15,7 +15,7 @@ NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 
 
 def test_there_are_notebooks():
-    assert {p.name for p in NOTEBOOKS} >= {"interactive-tuning.ipynb",
+    assert {p.name for p in NOTEBOOKS} >= {"interactive-tuning.ipynb", "torque-ocp.ipynb",
                                            "paper-reproduction.ipynb"}
 
 

@@ -91,3 +91,27 @@ def test_export_writes_a_valid_gains_file(panel):
     g = load_gains(p)
     assert g.controller.f == pytest.approx(180.0)
     assert g.discrete.sample_time_s > 0
+
+
+def test_ocp_panel_controls_set_the_problem():
+    from hevopt.widgets import OcpPanel
+
+    panel = OcpPanel(PROBLEMS / "crank-ocp.toml")
+    panel.set(battery_power_kw=12.5, wheel_torque_band_nm=80.0, crank_time_s=(0.4, 0.6),
+              accel=2.0, robustness=False, pareto=False)
+    p = panel.problem_for_controls()
+    assert p.spec.ocp.limits.battery_power_w == pytest.approx(12500.0)
+    assert p.spec.ocp.limits.wheel_torque_band_nm == pytest.approx(80.0)
+    assert p.spec.ocp.crank_time_s == pytest.approx((0.4, 0.6))
+    assert p.spec.ocp.weights.accel == pytest.approx(2.0)
+    assert p.spec.perturbations == () and p.spec.pareto_crank_times_s == ()
+    panel.set(pareto=True)
+    assert panel.problem_for_controls().spec.pareto_crank_times_s
+
+
+def test_ocp_panel_rejects_other_kinds():
+    from hevopt.errors import ProblemError
+    from hevopt.widgets import OcpPanel
+
+    with pytest.raises(ProblemError):
+        OcpPanel(PROBLEMS / "paper-two-mass.toml")
