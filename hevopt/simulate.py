@@ -96,8 +96,6 @@ __all__ = [
     "rk4_step",
     "road_load_nm",
     "run_event",
-    "run_events",
-    "simulate_batch",
     "simulate_arrays",
     "speed_profile",
     "with_spec",
@@ -627,12 +625,12 @@ def _sim_inputs(setup: EventSetup, strategy: Strategy, perturbation: PlantPertur
     return z0, sched, w, np.tile(p[:, None], (1, n)), np.tile(cp[:, None], (1, n))
 
 
-def _stats(setup: EventSetup, wall: float, runs: int = 1) -> dict[str, Any]:
+def _stats(setup: EventSetup, wall: float) -> dict[str, Any]:
     n = setup.t_s.size
     sim_time = n * setup.spec.control_period_s
     return {"wall_time_s": wall, "periods": n, "substeps": setup.spec.substeps,
-            "simulated_time_s": sim_time, "batch": runs,
-            "real_time_factor": runs * sim_time / wall if wall > 0 else None}
+            "simulated_time_s": sim_time,
+            "real_time_factor": sim_time / wall if wall > 0 else None}
 
 
 def simulate_arrays(setup: EventSetup, strategy: Strategy,
@@ -654,43 +652,6 @@ def simulate_arrays(setup: EventSetup, strategy: Strategy,
     return log, z, _stats(setup, wall)
 
 
-@lru_cache(maxsize=32)
-def _batch_simulator(n: int, k: int, cylinders: int, substeps: int, delay: int,
-                     threads: int) -> ca.Function:
-    return event_simulator(n, cylinders, substeps, delay).map(k, "thread", threads)
-
-
-def simulate_batch(setup: EventSetup, runs: list[tuple[Strategy, PlantPerturbation]],
-                   threads: int | None = None) -> list[tuple[np.ndarray, dict[str, Any]]]:
-    """Several runs of one event in one call, spread over threads (CasADi ``map``).
-
-    Returns ``(log, stats)`` per run, as :func:`simulate_arrays` would; the statistics carry
-    the batch's wall time divided among its runs.
-    """
-    import os
-
-    spec, v = setup.spec, setup.vehicle
-    n, k = setup.t_s.size, len(runs)
-    threads = threads or min(k, os.cpu_count() or 1)
-    sim = _batch_simulator(n, k, v.engine.cylinders, spec.substeps, spec.delay_periods, threads)
-    parts = [_sim_inputs(setup, s, p) for s, p in runs]
-    args = [np.hstack([pt[i].reshape(pt[i].shape[0], -1) for pt in parts]) for i in range(5)]
-    t0 = time.perf_counter()
-    _, log = sim(*args)
-    wall = time.perf_counter() - t0
-    log = np.array(log)
-    out = []
-    for j, (strategy, pert) in enumerate(runs):
-        lj = log[:, j * n:(j + 1) * n]
-        if not np.all(np.isfinite(lj)):
-            raise NoSolutionError(f"the {spec.event} simulation under '{strategy.name}' "
-                                  f"({pert.label}) diverged")
-        st = _stats(setup, wall / k)
-        st["batch"] = k
-        out.append((lj, st))
-    return out
-
-
 def _event_run(setup: EventSetup, strategy: Strategy, perturbation: PlantPerturbation,
                log: np.ndarray, stats: dict[str, Any]) -> EventRun:
     signals = {name: log[i] for i, name in enumerate(LOG_NAMES)}
@@ -703,13 +664,6 @@ def _event_run(setup: EventSetup, strategy: Strategy, perturbation: PlantPerturb
     return EventRun(event=setup.spec.event, strategy=strategy, perturbation=perturbation,
                     status="simulated", t_s=setup.t_s, signals=signals, metrics=m,
                     stats=stats)
-
-
-def run_events(setup: EventSetup, runs: list[tuple[Strategy, PlantPerturbation]]
-               ) -> list[EventRun]:
-    """:func:`run_event` for several (strategy, plant) pairs, simulated in parallel."""
-    return [_event_run(setup, s, p, log, st)
-            for (s, p), (log, st) in zip(runs, simulate_batch(setup, runs), strict=True)]
 
 
 def run_event(setup: EventSetup, strategy: Strategy,
