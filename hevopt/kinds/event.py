@@ -175,6 +175,31 @@ def _paper(t: Table | None) -> dict[str, Any]:
     return out
 
 
+def parse_settings(t: Table) -> tuple[dict[str, Any], dict[str, Any], int]:
+    """The ``[cruise]``, ``[controller]`` and ``[simulation]`` tables every event problem has."""
+    cr = t.table("cruise")
+    assert cr is not None
+    cruise = dict(speed_m_s=cr.number("speed_kmh", positive=True) * KMH,
+                  rolling_resistance=cr.number("rolling_resistance", nonnegative=True),
+                  drag_area_m2=cr.number("drag_area_m2", nonnegative=True),
+                  air_density_kg_m3=cr.number("air_density_kg_m3", positive=True))
+    cr.done()
+    c = t.table("controller")
+    assert c is not None
+    ctrl = dict(control_period_s=c.number("control_period_s", lo=1e-5, hi=0.02),
+                delay_periods=c.integer("delay_periods", lo=0, hi=1),
+                speed_loop_hz=c.number("speed_loop_hz", nonnegative=True, hi=50.0),
+                speed_loop_damping=c.number("speed_loop_damping", positive=True),
+                lead_compensation=c.boolean("lead_compensation", False))
+    c.done()
+    sim = t.table("simulation", None)
+    substeps = 2
+    if sim is not None:
+        substeps = sim.integer("substeps", 2, lo=1, hi=64)
+        sim.done()
+    return cruise, ctrl, substeps
+
+
 def parse(t: Table, ctx: ProblemContext) -> EventProblemSpec:
     """Validate an ``event`` or ``compare`` problem's tables."""
     if ctx.kind == "event":
@@ -198,26 +223,7 @@ def parse(t: Table, ctx: ProblemContext) -> EventProblemSpec:
         options[n] = kinds[n].parse(sub, ctx)
     if st is not None:
         st.done()
-    cr = t.table("cruise")
-    assert cr is not None
-    cruise = dict(speed_m_s=cr.number("speed_kmh", positive=True) * KMH,
-                  rolling_resistance=cr.number("rolling_resistance", nonnegative=True),
-                  drag_area_m2=cr.number("drag_area_m2", nonnegative=True),
-                  air_density_kg_m3=cr.number("air_density_kg_m3", positive=True))
-    cr.done()
-    c = t.table("controller")
-    assert c is not None
-    ctrl = dict(control_period_s=c.number("control_period_s", lo=1e-5, hi=0.02),
-                delay_periods=c.integer("delay_periods", lo=0, hi=1),
-                speed_loop_hz=c.number("speed_loop_hz", nonnegative=True, hi=50.0),
-                speed_loop_damping=c.number("speed_loop_damping", positive=True),
-                lead_compensation=c.boolean("lead_compensation", False))
-    c.done()
-    sim = t.table("simulation", None)
-    substeps = 2
-    if sim is not None:
-        substeps = sim.integer("substeps", 2, lo=1, hi=64)
-        sim.done()
+    cruise, ctrl, substeps = parse_settings(t)
     specs: dict[str, EventSpec] = {}
     for ev in events:
         et = t.table(ev, None)
