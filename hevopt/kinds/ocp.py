@@ -66,7 +66,7 @@ from ..problem import Problem, ProblemContext
 from ..results import atomic_write, save_figure, write_json
 from ..simulate import EVENTS, EventRun, EventSpec, PlantPerturbation
 from ..strategies import Strategy, known_strategies, parse_feedback_gain, strategy_kind
-from .event import KMH, _event_spec, _perturbations
+from .event import _event_spec, _perturbations, parse_settings
 
 __all__ = ["OCPProblemSpec", "OCPResult", "parse", "solve", "summary", "write_outputs"]
 
@@ -132,26 +132,7 @@ def parse(t: Table, ctx: ProblemContext) -> OCPProblemSpec:
             options[n] = strategy_kind(n, ctx.file, "strategies").parse(sub, ctx)
     if st is not None:
         st.done()
-    cr = t.table("cruise")
-    assert cr is not None
-    cruise = dict(speed_m_s=cr.number("speed_kmh", positive=True) * KMH,
-                  rolling_resistance=cr.number("rolling_resistance", nonnegative=True),
-                  drag_area_m2=cr.number("drag_area_m2", nonnegative=True),
-                  air_density_kg_m3=cr.number("air_density_kg_m3", positive=True))
-    cr.done()
-    c = t.table("controller")
-    assert c is not None
-    ctrl = dict(control_period_s=c.number("control_period_s", lo=1e-5, hi=0.02),
-                delay_periods=c.integer("delay_periods", lo=0, hi=1),
-                speed_loop_hz=c.number("speed_loop_hz", nonnegative=True, hi=50.0),
-                speed_loop_damping=c.number("speed_loop_damping", positive=True),
-                lead_compensation=c.boolean("lead_compensation", False))
-    c.done()
-    sim = t.table("simulation", None)
-    substeps = 2
-    if sim is not None:
-        substeps = sim.integer("substeps", 2, lo=1, hi=64)
-        sim.done()
+    cruise, ctrl, substeps = parse_settings(t)
     et = t.table(event, None)
     if et is None:
         raise t.error(event, "<missing>", f"a table [{event}] describing the {event} event is "
