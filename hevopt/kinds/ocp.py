@@ -66,7 +66,7 @@ from ..problem import Problem, ProblemContext
 from ..results import atomic_write, save_figure, write_json
 from ..simulate import EVENTS, EventRun, EventSpec, PlantPerturbation
 from ..strategies import Strategy, known_strategies, parse_feedback_gain, strategy_kind
-from .event import _event_spec, _perturbations, parse_settings
+from .event import _event_spec, _fmt, _perturbations, parse_settings
 
 __all__ = ["OCPProblemSpec", "OCPResult", "parse", "solve", "summary", "write_outputs"]
 
@@ -379,10 +379,6 @@ def write_outputs(result: OCPResult, out: Path, *, figures: bool = True) -> list
         if result.pareto:
             written.append(save_figure(pareto_figure(result), out / "ocp_pareto.png"))
     return written
-
-
-def _fmt(x: float | None, spec: str) -> str:
-    return "-" if x is None else format(x, spec)
 
 
 def summary(result: OCPResult) -> str:
