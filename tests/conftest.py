@@ -25,3 +25,9 @@ def two_mass(vehicle):
     from hevopt.params import TwoMassParams
 
     return TwoMassParams.from_vehicle(vehicle)
+
+
+@pytest.fixture(scope="session")
+def tm(two_mass):
+    """Short name for the reference two-mass parameters."""
+    return two_mass

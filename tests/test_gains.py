@@ -5,12 +5,12 @@ from __future__ import annotations
 import copy
 import dataclasses
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import hevopt
+from conftest import PROBLEMS
 from hevopt.cli import main
 from hevopt.errors import ProblemError
 from hevopt.gains import (
@@ -24,9 +24,6 @@ from hevopt.gains import (
 )
 from hevopt.models.driveline import chain_matrices, chain_param_vector
 from hevopt.params import load_vehicle
-
-ROOT = Path(__file__).resolve().parents[1]
-PROBLEMS = ROOT / "problems"
 
 
 @pytest.fixture(scope="module")

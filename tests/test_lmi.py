@@ -3,36 +3,23 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import hevopt.lmi as lmi_mod
+from conftest import PROBLEMS
 from hevopt.cli import main
 from hevopt.errors import NoSolutionError
 from hevopt.gains import RegionSpec
 from hevopt.lmi import chain_relative, regional_state_feedback, two_mass_relative
 from hevopt.models.driveline import chain_model, chain_param_vector
-from hevopt.params import TwoMassParams, load_vehicle
 from hevopt.tuning import Requirements, discrete_check, region_violation
 
-ROOT = Path(__file__).resolve().parents[1]
-PROBLEMS = ROOT / "problems"
 VEHICLE = PROBLEMS / "reference-vehicle.toml"
 
 REQ2 = Requirements(max_overshoot=0.05, max_settling_time_s=0.25, max_natural_hz=15.0)
 REQC = Requirements(max_overshoot=0.15, max_settling_time_s=0.4, max_natural_hz=50.0)
-
-
-@pytest.fixture(scope="module")
-def vehicle():
-    return load_vehicle(VEHICLE)
-
-
-@pytest.fixture(scope="module")
-def tm(vehicle):
-    return TwoMassParams.from_vehicle(vehicle)
 
 
 def worst(poles: np.ndarray, regions) -> float:

@@ -10,13 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import PROBLEMS
 from hevopt.analysis import two_mass_gain, two_mass_matrices
 from hevopt.cli import main
 from hevopt.errors import NoSolutionError, ProblemError
 from hevopt.lmi import chain_relative, two_mass_relative
 from hevopt.models.driveline import chain_matrices, chain_param_vector
 from hevopt.models.gearset import ring_torque_split
-from hevopt.params import TwoMassParams, load_vehicle
+from hevopt.params import TwoMassParams
 from hevopt.problem import load_problem
 from hevopt.rootlocus import parameter_locus
 from hevopt.tuning import (
@@ -41,19 +42,7 @@ from hevopt.tuning import (
     tune_gain,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
-PROBLEMS = ROOT / "problems"
 VEHICLE = PROBLEMS / "reference-vehicle.toml"
-
-
-@pytest.fixture(scope="module")
-def vehicle():
-    return load_vehicle(VEHICLE)
-
-
-@pytest.fixture(scope="module")
-def tm(vehicle):
-    return TwoMassParams.from_vehicle(vehicle)
 
 
 REQ = Requirements(max_overshoot=0.05, max_settling_time_s=0.25)

@@ -3,24 +3,18 @@ engine speed and body acceleration with all strategies overlaid, the Pareto fron
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 
+from .events import RPM_PER_RAD_S, _color, overlay_figure, time_label
+
 __all__ = ["limits_figure", "pareto_figure", "strategies_figure", "torques_figure"]
 
-RPM_PER_RAD_S = 60 / (2 * math.pi)
-_COLORS = {"uncontrolled": "k", "compensation": "tab:red", "compensation_feedback": "tab:blue",
-           "feedback": "tab:green", "ocp": "tab:purple", "ocp_feedback": "tab:orange"}
-
-
-def _color(name: str, i: int) -> str:
-    return _COLORS.get(name, f"C{i}")
 
 
 def _xlabel(result: Any) -> str:
-    return "time from " + ("crank start" if result.event == "start" else "fuel cut") + " (s)"
+    return time_label(result.event)
 
 
 def torques_figure(result: Any) -> Any:
@@ -94,25 +88,9 @@ def limits_figure(result: Any) -> Any:
 
 def strategies_figure(result: Any) -> Any:
     """Engine speed and body acceleration, all strategies overlaid (nominal plant)."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(8, 6.5), layout="constrained")
-    ax_w, ax_a = fig.subplots(2, 1, sharex=True)
-    for i, (name, run) in enumerate(result.runs.items()):
-        c = _color(name, i)
-        ax_w.plot(run.t_s, run.signals["w_e"] * RPM_PER_RAD_S, color=c, lw=1.0, label=name)
-        ax_a.plot(run.t_s, run.signals["a_x"], color=c, lw=1.0,
-                  label=f"{name}: peak {run.metrics.peak_abs_accel:.3f} m/s^2")
-    ax_w.set_ylabel("engine speed (rpm)")
-    ax_a.set_ylabel("body acceleration a_x (m/s^2)")
-    ax_a.set_xlabel(_xlabel(result))
-    for ax in (ax_w, ax_a):
-        ax.grid(True, alpha=0.3)
-        ax.axvline(0.0, color="0.7", lw=0.8)
-    ax_w.legend(loc="best", fontsize=8)
-    ax_a.legend(loc="lower right", fontsize=8)
-    ax_w.set_title(f"Engine {result.event}: all strategies, nominal plant")
-    return fig
+    return overlay_figure(result.runs, result.event,
+                          f"Engine {result.event}: all strategies, nominal plant",
+                          planned=False, peak_format=".3f")
 
 
 def pareto_figure(result: Any) -> Any:
