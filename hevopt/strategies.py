@@ -168,11 +168,13 @@ class FeedbackOptions:
         return _tuned_gain(self.tuning)
 
 
-_TUNED: dict[Path, float] = {}
+_TUNED: dict[tuple[Path, int], float] = {}
 
 
 def _tuned_gain(path: Path) -> float:
-    if path not in _TUNED:
+    # Solved once per file version: a comparison names the same tuning for several strategies.
+    key = (path, path.stat().st_mtime_ns)
+    if key not in _TUNED:
         from .errors import NoSolutionError
         from .problem import kind_module, load_problem
 
@@ -181,8 +183,8 @@ def _tuned_gain(path: Path) -> float:
         f = result.gains.controller.f if result.gains is not None else None
         if f is None:
             raise NoSolutionError(f"the gain-tuning problem {path.name} gave no gain f")
-        _TUNED[path] = float(f)
-    return _TUNED[path]
+        _TUNED[key] = float(f)
+    return _TUNED[key]
 
 
 _GAIN_KEYS = ("gain_f", "gains", "tuning")
