@@ -3,10 +3,12 @@
 Run: ``/tmp/venv/bin/python benchmarks/bench_ocp.py [--repeats 5] [--quick] [--json out.json]``
 
 1. The reference cranking OCP (``problems/crank-ocp.toml`` with the cranking time given,
-   0.5 s, so every solve is the same problem) at 1 ms intervals, N = 1000: NLP build time
+   0.5 s, so every solve is the same problem, and without its ripple-robustness term, the
+   nominal objective the issue's figures refer to) at 1 ms intervals, N = 1000: NLP build time
    (transcription, stage derivatives, solver set-up; with the compiled stage functions from
    the on-disk cache, and once more compiled from scratch into an empty cache) and the
-   median solve time over ``--repeats`` solves from the same warm start. IPOPT and fatrop.
+   median solve time over ``--repeats`` solves from the same warm start. IPOPT and fatrop;
+   once more with the file's ripple-robustness term.
 2. The same NLP written as a user first writes it: CasADi ``Opti`` (MX), a loop over the
    intervals calling the same stage expressions, default options; its build and solve time
    and hevopt's speed-up.
@@ -47,11 +49,15 @@ from hevopt.simulate import event_setup  # noqa: E402
 T_CRANK = 0.5
 
 
-def reference(N: int = 1000, solver: str = "ipopt"):
+def reference(N: int = 1000, solver: str = "ipopt", robust: bool = False):
     problem = load_problem(ROOT / "problems" / "crank-ocp.toml")
     spec = problem.spec
     setup = event_setup(spec.event, problem.vehicle)
     ocp = replace(spec.ocp, crank_time_s=(T_CRANK, T_CRANK))
+    if robust:
+        ocp = replace(ocp, feedback_gain=spec.strategy_options["ocp_feedback"].resolve())
+    else:
+        ocp = replace(ocp, weights=replace(ocp.weights, ripple_robust=0.0))
     tr = replace(spec.transcription, N=N, solver=solver)
     return ocp, setup, tr
 
@@ -204,6 +210,12 @@ def main() -> None:
         print(f"  {solver:6s} ({hess:12s}): build {r['build_time_s']:.2f} s, median solve "
               f"{_f(r['median_solve_s'])} s over {len(r['solve_times_s'])}, iterations "
               f"{r['iterations']}, status {r['status']}", flush=True)
+    o, s, t = reference(1000, "ipopt", robust=True)
+    rob = timed_solves(o, s, t, 1)
+    out["ipopt_ripple_robust"] = rob
+    print(f"  ipopt with the ripple-robustness term (ripple_robust = {o.weights.ripple_robust:g}):"
+          f" build {rob['build_time_s']:.2f} s, solve {_f(rob['median_solve_s'])} s, iterations "
+          f"{rob['iterations']}, status {rob['status']}", flush=True)
     nojit = timed_solves(ocp, setup, replace(tr, jit=False), 1)
     out["ipopt_virtual_machine"] = nojit
     print(f"  ipopt without compiled stage functions: build {nojit['build_time_s']:.2f} s, "

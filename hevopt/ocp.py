@@ -42,7 +42,15 @@ Objective ``J = int_(-pre)^(duration) [w_a (a_x/a_ref)^2 + w_j (j/j_ref)^2
 + w_r sum_i ((du_i/dt)/r_ref)^2 + w_e P_bat/P_ref] dt / t_ref`` with ``a_ref = 1 m/s^2``,
 ``j_ref = 10 m/s^3``, ``r_ref = 10^4 N m/s``, ``P_ref = 10 kW``, ``t_ref = 1 s``; the weights
 are dimensionless (problem file). Body acceleration and jerk are integrated along the RK4
-stages (or the collocation quadrature), the rate term is ``sum (du)^2 / h``.
+stages (or the collocation quadrature), the rate term is ``sum (du)^2 / h``. With
+``weights.ripple_robust = sigma^2 > 0`` the integrand also holds ``sigma^2 (|G(j n w_e)|
+dT / a_ref)^2``: the body acceleration that an error ``sigma`` of the ripple model would cause,
+``G`` the closed-loop path from the engine's ripple to ``a_x`` (:func:`ripple_path`, with the
+feedback ``f`` the plan runs with) at the firing frequency. A plan that cancels the model ripple
+exactly is otherwise free to linger where the firing frequency is low and the path gain high.
+
+The stage functions are evaluated for all intervals with ``map`` on ``$HEVOPT_THREADS`` threads
+(default: the machine's cores, at most 4).
 
 NLP. Built from SX stage functions with exact first and second derivatives, derived once per
 stage and evaluated for all stages with ``map``; the Jacobian and the (block-diagonal) Hessian of
@@ -90,6 +98,7 @@ __all__ = [
     "OCPSolution",
     "OCPWeights",
     "Resimulation",
+    "RipplePath",
     "TorqueOCP",
     "Transcription",
     "build_event_nlp",
@@ -99,6 +108,7 @@ __all__ = [
     "parse_ocp_table",
     "parse_transcription",
     "resimulate",
+    "ripple_path",
     "solve_event_ocp",
     "write_lookup_table",
 ]
@@ -124,9 +134,20 @@ _EL_SMOOTH_W = 100.0
 
 # global NLP parameters
 _PG = ("T_road", "fire_f0", "fire_f1", "fire_eT", "fire_t0", "fire_ramp", "P_bat", "band",
-       "margin", "w_a", "w_j", "w_r", "w_e")
+       "margin", "w_a", "w_j", "w_r", "w_e", "w_rip")
 _PQ = ("a", "b", "c", "d")
 """Per-interval parameters: ``h = a + b T_c`` and start time ``t = c + d T_c``."""
+
+def _threads() -> int:
+    """``$HEVOPT_THREADS`` if it is a positive integer, else the machine's cores (at most 4)."""
+    try:
+        return max(1, int(os.environ["HEVOPT_THREADS"]))
+    except (KeyError, ValueError):
+        return min(os.cpu_count() or 1, 4)
+
+
+_PAR = ("thread", _threads())
+"""How the stage functions are mapped over the intervals (CasADi ``map`` with threads)."""
 
 CONSTRAINTS = ("rate_mg1", "rate_mg2", "power_mg1", "power_mg2", "battery", "wheel_torque")
 """Path constraints per interval, each scaled to [-1, 1]."""
@@ -143,6 +164,10 @@ class OCPWeights:
     jerk: float = 1e-3
     torque_rate: float = 1e-3
     energy: float = 1e-4
+    ripple_robust: float = 0.0
+    """Weight ``sigma^2`` of the ripple-robustness term: the mean square body acceleration
+    that an error ``sigma`` (relative) of the engine's ripple model would cause through the
+    closed-loop ripple path (:func:`ripple_path`); 0 leaves the term out."""
 
 
 @dataclass(frozen=True)
@@ -191,6 +216,9 @@ class TorqueOCP:
         interval), or ``None``.
     weights, limits
         Objective weights and extra limits.
+    feedback_gain
+        Transfer-path feedback ``f`` (N m s/rad) the plan will run with, for the closed-loop
+        ripple path of the ripple-robustness term (``None``: the open-loop path).
     """
 
     event: str
@@ -199,6 +227,7 @@ class TorqueOCP:
     target_rest_crank_rad: float | None = None
     weights: OCPWeights = field(default_factory=OCPWeights)
     limits: OCPLimits = field(default_factory=OCPLimits)
+    feedback_gain: float | None = None
 
     @property
     def free_time(self) -> bool:
@@ -209,7 +238,8 @@ class TorqueOCP:
                 "free_time": self.free_time, "ignition": self.ignition,
                 "target_rest_crank_deg": (None if self.target_rest_crank_rad is None
                                           else math.degrees(self.target_rest_crank_rad)),
-                "weights": self.weights, "limits": self.limits}
+                "weights": self.weights, "limits": self.limits,
+                "feedback_gain": self.feedback_gain}
 
 
 @dataclass(frozen=True)
@@ -349,13 +379,13 @@ class _StageNLP:
         XN = V[N * nz:]
         Xnext = ca.horzcat(Z[:nx, 1:], XN)
         def fg(fun: ca.Function) -> tuple[ca.MX, ca.MX]:
-            xn, c, l = fun.map(N)(Z, pg, Q)
+            xn, c, l = fun.map(N, *_PAR)(Z, pg, Q)
             cN, lN = self.t_eval(XN, pg)
             return (ca.sum2(l) + lN, ca.vertcat(ca.vec(ca.vertcat(Xnext - xn, c)), cN))
 
         f, g = fg(self.f_eval)  # the oracle (differentiable: CasADi derives nlp_grad from it)
         f_fast, g_fast = fg(self.f_eval_fast) if self.f_eval_fast is not self.f_eval else (f, g)
-        _, gl = self.f_grad.map(N)(Z, pg, Q)
+        _, gl = self.f_grad.map(N, *_PAR)(Z, pg, Q)
         _, glN = self.t_grad(XN, pg)
         grad_f = ca.vertcat(ca.vec(gl), glN)
         # constraint Jacobian: stage blocks, +I on the next state, terminal block
@@ -371,14 +401,14 @@ class _StageNLP:
         if sp.nnz() != rows.size:
             raise RuntimeError("overlapping Jacobian entries")
         perm = np.lexsort((rows, cols))
-        jv = ca.vertcat(ca.vec(self.f_jac.map(N)(Z, pg, Q)), ca.DM.ones(N * nx),
+        jv = ca.vertcat(ca.vec(self.f_jac.map(N, *_PAR)(Z, pg, Q)), ca.DM.ones(N * nx),
                         self.t_jac(XN, pg))
         jac_g = ca.MX(sp, jv[perm.tolist()])
         lam_f = ca.MX.sym("lam_f")
         lam_g = ca.MX.sym("lam_g", self.n_con)
         Lk = ca.reshape(lam_g[: N * nrk], nrk, N)
         LN = lam_g[N * nrk:]
-        Hm, Hum, gLm = self.f_hess.map(N)(Z, pg, Q, lam_f, Lk)
+        Hm, Hum, gLm = self.f_hess.map(N, *_PAR)(Z, pg, Q, lam_f, Lk)
         HN, HNu, gLN = self.t_hess(XN, pg, lam_f, LN)
         # gradient of the Lagrangian: the +I of x_(k+1) in each gap-closing constraint
         lam_dyn = Lk[:nx, :]
@@ -507,6 +537,104 @@ def _electrical_upper(P: ca.SX, eff: float) -> ca.SX:
 
 
 @dataclass(frozen=True)
+class RipplePath:
+    """The linear path from the engine's torque ripple to the body acceleration.
+
+    The event plant with the engine torque as an input (the chain is linear; the engine's
+    dependence on crank angle and speed left out), the motors torque-controlled through their
+    lags and, when ``f`` is given, the transfer-path feedback ``u = (s1, s2) (-f/eta)
+    (w_d - w_b)`` closed around it (continuous time, without the controller's sample delay).
+    Kept as the dominant modes of its partial-fraction expansion
+    ``G(s) = sum r_i / (s - p_i)`` (modal truncation: modes by ``|r_i| / |Re p_i|``, as many as
+    keep ``|G(j w)|`` within ``fit_tol`` of the full model over 0.2-50 Hz).
+
+    Attributes
+    ----------
+    poles, residues
+        Kept poles (1/s) and residues ((m/s^2)/(N m s)); complex ones come in conjugate pairs.
+    orders
+        Firing frequency per crank speed (cylinders / 2 for a four-stroke engine).
+    feedback_gain
+        ``f`` of the closed loop (N m s/rad), ``None`` for the open loop.
+    dc_gain, fit_error
+        ``|G(0)|`` ((m/s^2)/(N m)) of the kept modes and their largest relative error on the
+        grid.
+    """
+
+    poles: tuple[complex, ...]
+    residues: tuple[complex, ...]
+    orders: float
+    feedback_gain: float | None
+    dc_gain: float
+    fit_error: float
+
+    def gain(self, w: np.ndarray) -> np.ndarray:
+        """``|G(j w)|`` of the kept modes at angular frequencies ``w`` (rad/s)."""
+        jw = 1j * np.asarray(w, dtype=float)[..., None]
+        return np.abs(np.sum(np.array(self.residues) / (jw - np.array(self.poles)), axis=-1))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"modes_hz": sorted({round(abs(p) / (2 * math.pi), 3) for p in self.poles}),
+                "n_states": len(self.poles), "feedback_gain": self.feedback_gain,
+                "dc_gain_m_s2_per_nm": self.dc_gain, "fit_error": self.fit_error}
+
+
+def ripple_path(setup: EventSetup, f: float | None, *, fit_tol: float = 0.02) -> RipplePath:
+    """The ripple-to-body-acceleration path of the nominal plant (:class:`RipplePath`)."""
+    from .models.gearset import ring_torque_split
+
+    v = setup.vehicle
+    xs = ca.SX.sym("x", len(PLANT_STATES))
+    us = ca.SX.sym("u", 2)
+    ws = ca.SX.sym("w", 2)
+    xdot, y, _ = event_plant(v.engine.cylinders)(xs, us, ws, setup.p)
+    Y = {n: y[i] for i, n in enumerate(PLANT_OUTPUTS)}
+    # d xdot / d T_eng: the plant with the engine torque's partial derivatives replaced by an
+    # input (xdot depends on theta_e and w_e only through T_eng; its sensitivity to the ripple
+    # scale is b_e dT)
+    scale = ca.SX.sym("scale")
+    p = ca.vertcat(setup.p[:-1], scale)
+    xdot_s, y_s, _ = event_plant(v.engine.cylinders)(xs, us, ws, p)
+    jac = ca.Function("ripple_jac", [xs, us, ws, scale], [
+        ca.jacobian(xdot, xs), ca.jacobian(xdot, us), ca.jacobian(Y["T_eng"], xs),
+        ca.jacobian(xdot_s, scale), y_s[_Y["dT_eng"]], ca.jacobian(Y["a_x"], xs),
+        ca.jacobian(Y["w_d"] - Y["w_b"], xs)])
+    x0 = np.asarray(setup.x0, dtype=float).copy()
+    x0[0] = 0.3  # a crank angle with ripple, so that b_e = (d xdot/d scale) / dT is defined
+    A, B, dTe_dx, dx_ds, dT, c_a, c_db = (np.array(m, dtype=float) for m in jac(
+        x0, x0[-2:], [0.0, setup.T_road_nm], 1.0))
+    b_e = dx_ds.ravel() / dT.item()
+    A0 = A - np.outer(b_e, dTe_dx.ravel())
+    if f is not None:
+        g = v.gear_set
+        s1, s2 = (float(s) for s in ring_torque_split()(g.i01, g.i02))
+        A0 = A0 + B @ np.outer([s1, s2], -f / g.eta * c_db.ravel())
+    lam, V = np.linalg.eig(A0)
+    r = (c_a.ravel() @ V) * np.linalg.solve(V, b_e)
+    w = 2 * math.pi * np.geomspace(0.2, 50.0, 200)
+    full = np.abs(np.sum(r / (1j * w[:, None] - lam), axis=1))
+    order = np.argsort(-np.abs(r) / np.maximum(np.abs(lam.real), 1e-9))
+    keep: list[int] = []
+    err = np.inf
+    for i in order:
+        if i in keep or abs(lam[i]) < 1e-9 or abs(r[i]) < 1e-12 * np.max(np.abs(r)):
+            continue  # kept with its conjugate, or a rigid-body mode a_x does not see
+        keep.append(int(i))
+        if lam[i].imag != 0:  # its conjugate
+            j = int(np.argmin(np.abs(lam - np.conj(lam[i])) + (np.arange(lam.size) == i)))
+            keep.append(j)
+        part = np.abs(np.sum(r[keep] / (1j * w[:, None] - lam[keep]), axis=1))
+        err = float(np.max(np.abs(part - full) / np.maximum(full, 1e-30)))
+        if err <= fit_tol:
+            break
+    kp, kr = lam[keep], r[keep]
+    dc = float(abs(np.sum(-kr / kp)))
+    return RipplePath(poles=tuple(complex(z) for z in kp), residues=tuple(complex(z) for z in kr),
+                      orders=v.engine.cylinders / 2, feedback_gain=f, dc_gain=dc,
+                      fit_error=err)
+
+
+@dataclass(frozen=True)
 class _Plant:
     """Numeric plant data for the OCP: coordinates and limits of the nominal vehicle."""
 
@@ -520,9 +648,10 @@ class _Plant:
     eff: tuple[float, float]
     idle: float
     interval: float       # firing interval (rad)
+    ripple_path: RipplePath | None = None
 
 
-def _plant_data(setup: EventSetup) -> _Plant:
+def _plant_data(setup: EventSetup, ocp: TorqueOCP | None = None) -> _Plant:
     v = setup.vehicle
     g = v.gear_set
     xs = ca.SX.sym("x", len(PLANT_STATES))
@@ -536,8 +665,11 @@ def _plant_data(setup: EventSetup) -> _Plant:
     to_plant[5:7, 5:7] = np.linalg.inv(G)
     to_ocp = np.eye(11)
     to_ocp[5:7, 5:7] = G
+    path = None
+    if ocp is not None and ocp.weights.ripple_robust > 0:
+        path = ripple_path(setup, ocp.feedback_gain)
     return _Plant(
-        f=f, to_plant=to_plant, to_ocp=to_ocp,
+        ripple_path=path, f=f, to_plant=to_plant, to_ocp=to_ocp,
         T_max=np.array([v.mg1.peak_torque_nm, v.mg2.peak_torque_nm]),
         P_max=np.array([v.mg1.peak_power_w, v.mg2.peak_power_w]),
         w_max=np.array([v.mg1.max_speed_rad_s, v.mg2.max_speed_rad_s]),
@@ -549,19 +681,41 @@ def _plant_data(setup: EventSetup) -> _Plant:
 _Y = {n: i for i, n in enumerate(PLANT_OUTPUTS)}
 
 
+def _ripple_accel(y: ca.SX, path: RipplePath | None) -> ca.SX:
+    """Body acceleration (m/s^2) the model ripple would cause through the ripple path at the
+    firing frequency: ``|G(j n w_e)| dT(theta_e, w_e)`` (``n`` firings per crank revolution,
+    the ripple's fundamental; 0 without a path)."""
+    if path is None:
+        return ca.SX(0)
+    w = path.orders * y[_Y["w_e"]]
+    re = im = 0
+    for lam, r in zip(path.poles, path.residues, strict=True):
+        a, b, c, d = lam.real, lam.imag, r.real, r.imag
+        den = a * a + (w - b) ** 2
+        re = re + (-a * c + d * (w - b)) / den
+        im = im + (-a * d - c * (w - b)) / den
+    return ca.sqrt(re * re + im * im) * y[_Y["dT_eng"]]
+
+
 def _integrand(y: ca.SX, pgd: Mapping[str, ca.SX], pl: _Plant) -> ca.SX:
     """The objective's integrand (dimensionless per second)."""
     p_bat = (_electrical_upper(y[_Y["P_mg1"]], pl.eff[0])
              + _electrical_upper(y[_Y["P_mg2"]], pl.eff[1]))
-    return (pgd["w_a"] * (y[_Y["a_x"]] / A_REF) ** 2 + pgd["w_j"] * (y[_Y["jerk"]] / J_REF) ** 2
-            + pgd["w_e"] * p_bat / P_REF)
+    out = (pgd["w_a"] * (y[_Y["a_x"]] / A_REF) ** 2 + pgd["w_j"] * (y[_Y["jerk"]] / J_REF) ** 2
+           + pgd["w_e"] * p_bat / P_REF)
+    if pl.ripple_path is not None:
+        out = out + pgd["w_rip"] * (_ripple_accel(y, pl.ripple_path) / A_REF) ** 2
+    return out
 
 
-def _residuals(y: ca.SX, pgd: Mapping[str, ca.SX], weight: ca.SX) -> list[ca.SX]:
+def _residuals(y: ca.SX, pgd: Mapping[str, ca.SX], weight: ca.SX, pl: _Plant) -> list[ca.SX]:
     """Least-squares residuals ``r`` of the quadratic terms: ``r^T r / 2`` is their share of
     the quadrature with ``weight`` (for the Gauss-Newton Hessian)."""
-    return [ca.sqrt(2 * weight * pgd["w_a"]) * y[_Y["a_x"]] / A_REF,
-            ca.sqrt(2 * weight * pgd["w_j"]) * y[_Y["jerk"]] / J_REF]
+    res = [ca.sqrt(2 * weight * pgd["w_a"]) * y[_Y["a_x"]] / A_REF,
+           ca.sqrt(2 * weight * pgd["w_j"]) * y[_Y["jerk"]] / J_REF]
+    if pl.ripple_path is not None:
+        res.append(ca.sqrt(2 * weight * pgd["w_rip"]) * _ripple_accel(y, pl.ripple_path) / A_REF)
+    return res
 
 
 def _collocation_coefficients(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -595,7 +749,7 @@ class EventNLP:
         t0 = time.perf_counter()
         self.ocp, self.setup, self.tr = ocp, setup, tr
         spec = setup.spec
-        self.plant = _plant_data(setup)
+        self.plant = _plant_data(setup, ocp)
         self.T_total = spec.pre_time_s + spec.duration_s
         N = tr.N if tr.N is not None else int(round(self.T_total / spec.control_period_s))
         self.N = N
@@ -648,7 +802,7 @@ class EventNLP:
                 k4, y4 = pl.f(xk + dt * k3, u, w)
                 for wq, yq in ((1, y1), (2, y2), (2, y3), (1, y4)):
                     quad = quad + wq * dt / 6 * _integrand(yq, pgd, pl)
-                    res += _residuals(yq, pgd, wq * dt / 6)
+                    res += _residuals(yq, pgd, wq * dt / 6, pl)
                 xk = xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             xp_next = xk
             coll = ca.DM(0, 1)
@@ -667,7 +821,7 @@ class EventNLP:
                 fj, yj = pl.f(pts[j], u, w)
                 eqs.append((h * fj - xd) / _XSCALE[:11] * 1e-3 / self.h0)
                 quad = quad + B[j] * h * _integrand(yj, pgd, pl)
-                res += _residuals(yj, pgd, B[j] * h)
+                res += _residuals(yj, pgd, B[j] * h, pl)
                 xp_next = xp_next + D[j] * pts[j]
             coll = ca.vertcat(*eqs)
         u_prev = x[11:13]
@@ -785,7 +939,7 @@ class EventNLP:
         vals = dict(T_road=setup.T_road_nm, fire_f0=f0, fire_f1=f1, fire_eT=eT, fire_t0=t0,
                     fire_ramp=spec.fire_ramp_s, P_bat=P_bat, band=lim.wheel_torque_band_nm,
                     margin=lim.limit_margin, w_a=wt.accel, w_j=wt.jerk, w_r=wt.torque_rate,
-                    w_e=wt.energy)
+                    w_e=wt.energy, w_rip=wt.ripple_robust)
         return np.array([vals[k] for k in _PG], dtype=float)
 
     def bounds(self, grid: Mapping[str, Any], crank: tuple[float, float], x0: np.ndarray,
@@ -1231,6 +1385,8 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
     grid = dict(grid, free=False)
     total = time.perf_counter() - t_start
     stats["warm_start"] = "compensation strategy" if warm is None else "previous solution"
+    if nlp.plant.ripple_path is not None:
+        stats["ripple_path"] = nlp.plant.ripple_path.to_dict()
     stats["phases"] = {"pre": grid["n_pre"], "crank": grid["n_a"], "post": grid["n_b"]}
     stats["wall_time_s"] = total
     stats["binding"] = nlp.constraint_report(raw["v"], b, grid, pg, float(grid["T_c"]))
@@ -1604,7 +1760,8 @@ def parse_ocp_table(t: Table | None, event: str | None = None) -> dict[str, Any]
     if w is not None:
         d = OCPWeights()
         out["weights"] = OCPWeights(**{k: w.number(k, getattr(d, k), nonnegative=True)
-                                       for k in ("accel", "jerk", "torque_rate", "energy")})
+                                       for k in ("accel", "jerk", "torque_rate", "energy",
+                                                 "ripple_robust")})
         if out["weights"].accel <= 0:
             raise w.error("accel", out["weights"].accel, "a positive weight is expected")
         w.done()
@@ -1646,8 +1803,11 @@ class OCPStrategyOptions:
 _SOLVED: dict[Any, OCPSolution] = {}
 
 
-def _strategy_solution(opts: OCPStrategyOptions, setup: EventSetup) -> OCPSolution:
+def _strategy_solution(opts: OCPStrategyOptions, setup: EventSetup,
+                       feedback_gain: float | None = None) -> OCPSolution:
     f = dict(opts.fields)
+    if feedback_gain is not None and f.get("weights", OCPWeights()).ripple_robust > 0:
+        f["feedback_gain"] = feedback_gain
     tr = f.pop("transcription", Transcription())
     key = (setup.spec, setup.vehicle.digest(), repr(sorted((k, repr(v)) for k, v in f.items())),
            tr)
@@ -1693,8 +1853,8 @@ def _build_ocp(opts: OCPStrategyOptions, setup: EventSetup) -> Strategy:
 
 
 def _build_ocp_feedback(opts: OCPStrategyOptions, setup: EventSetup) -> Strategy:
-    return ocp_feedback_strategy(_strategy_solution(opts, setup), setup,
-                                 opts.feedback.resolve())
+    f = opts.feedback.resolve()
+    return ocp_feedback_strategy(_strategy_solution(opts, setup, f), setup, f)
 
 
 EVENT_STRATEGIES: dict[str, StrategyKind] = {

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -25,6 +26,7 @@ from hevopt.ocp import (
     ocp_strategy,
     read_lookup_table,
     resimulate,
+    ripple_path,
     solve_event_ocp,
     write_lookup_table,
 )
@@ -258,3 +260,44 @@ def test_collocation_and_free_time(small_start):
     fs = solve_event_ocp(free, setup, spec.transcription)
     assert 0.15 - 1e-9 <= fs.crank_time_s <= 0.25 + 1e-9
     assert fs.stats["polish"]["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+def test_ripple_path_is_damped_by_the_feedback_and_keeps_its_dc_gain(small_start):
+    _, setup, _, _ = small_start
+    open_ = ripple_path(setup, None)
+    closed = ripple_path(setup, 150.0)
+    assert open_.fit_error < 0.02 and closed.fit_error < 0.02
+    # f acts on the relative speed w_d - w_b: no static torque, so the DC gain is unchanged
+    assert closed.dc_gain == pytest.approx(open_.dc_gain, rel=1e-6)
+    w_res = 2 * math.pi * 5.44
+    assert closed.gain(w_res) < 0.6 * open_.gain(w_res)
+    # the gain at DC is that of the kept modes: sum(-r/p)
+    assert closed.gain(0.0) == pytest.approx(closed.dc_gain, rel=1e-9)
+
+
+def _ripple_measure(sol, path):
+    """int (|G(j w_fire)| dT)^2 dt of a plan, from its node outputs (rectangle rule)."""
+    w = path.orders * sol.outputs["w_e"]
+    a = path.gain(w) * sol.outputs["dT_eng"]
+    return float(np.sum(a**2 * np.diff(sol.t_s)))
+
+
+def test_ripple_robust_term_lowers_the_plans_ripple_exposure(small_start):
+    problem, setup, _, sol = small_start
+    spec = problem.spec
+    path = ripple_path(setup, 150.0)
+    robust = replace(spec.ocp, weights=replace(spec.ocp.weights, ripple_robust=0.05),
+                     feedback_gain=150.0)
+    rs = solve_event_ocp(robust, setup, spec.transcription)
+    assert rs.stats["ripple_path"]["feedback_gain"] == 150.0
+    assert _ripple_measure(rs, path) < 0.8 * _ripple_measure(sol, path)
+    X = rs.states["w_e"]
+    assert X[-1] >= setup.vehicle.engine.idle_speed_rad_s - 1e-3
+
+
+def test_ripple_robust_weight_is_read_from_the_file(tmp_path):
+    p = _write(tmp_path, extra_ocp="[ocp.weights]\nripple_robust = 0.04")
+    assert load_problem(p).spec.ocp.weights.ripple_robust == 0.04
+    bad = _write(tmp_path, "bad.toml", extra_ocp="[ocp.weights]\nripple_robust = -1")
+    with pytest.raises(Exception, match="ripple_robust"):
+        load_problem(bad)

@@ -29,6 +29,9 @@ def test_problem_solves_from_the_cli(path, tmp_path, capsys):
     assert result["status"] in ("solved", "optimal", "feasible", "simulated")
     assert any(p.suffix == ".png" for p in out.iterdir())
     assert path.stem in captured.out or result["problem"]["name"] in captured.out
+    # the torque OCP's targets (issue 5) on the nominal and every perturbed plant
+    for label, target in result.get("targets", {}).items():
+        assert target["met"], (label, target)
 
 
 def test_analysis_result_keys(tmp_path):

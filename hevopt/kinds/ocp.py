@@ -40,7 +40,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -272,6 +272,12 @@ def solve(problem: Problem, *, progress: bool = False) -> OCPResult:
     spec: OCPProblemSpec = problem.spec
     t0 = time.perf_counter()
     plan = event_setup(spec.event, problem.vehicle)
+    ocp = spec.ocp
+    if ocp.weights.ripple_robust > 0 and ocp.feedback_gain is None and \
+            "ocp_feedback" in spec.strategies:
+        # the ripple path in closed loop with the feedback the plan will run with
+        ocp = replace(ocp, feedback_gain=spec.strategy_options["ocp_feedback"].resolve())
+        spec = replace(spec, ocp=ocp)
     nlp = build_event_nlp(spec.ocp, plan, spec.transcription)
     if progress:
         print(f"  torque OCP ({spec.ocp.event}): N = {nlp.N}, {spec.transcription.method}, "
