@@ -138,6 +138,7 @@ _PG = ("T_road", "fire_f0", "fire_f1", "fire_eT", "fire_t0", "fire_ramp", "P_bat
 _PQ = ("a", "b", "c", "d")
 """Per-interval parameters: ``h = a + b T_c`` and start time ``t = c + d T_c``."""
 
+
 def _threads() -> int:
     """``$HEVOPT_THREADS`` if it is a positive integer, else the machine's cores (at most 4)."""
     try:
@@ -575,7 +576,7 @@ class RipplePath:
 
     def to_dict(self) -> dict[str, Any]:
         return {"modes_hz": sorted({round(abs(p) / (2 * math.pi), 3) for p in self.poles}),
-                "n_states": len(self.poles), "feedback_gain": self.feedback_gain,
+                "n_poles": len(self.poles), "feedback_gain": self.feedback_gain,
                 "dc_gain_m_s2_per_nm": self.dc_gain, "fit_error": self.fit_error}
 
 
@@ -587,17 +588,14 @@ def ripple_path(setup: EventSetup, f: float | None, *, fit_tol: float = 0.02) ->
     xs = ca.SX.sym("x", len(PLANT_STATES))
     us = ca.SX.sym("u", 2)
     ws = ca.SX.sym("w", 2)
-    xdot, y, _ = event_plant(v.engine.cylinders)(xs, us, ws, setup.p)
-    Y = {n: y[i] for i, n in enumerate(PLANT_OUTPUTS)}
-    # d xdot / d T_eng: the plant with the engine torque's partial derivatives replaced by an
-    # input (xdot depends on theta_e and w_e only through T_eng; its sensitivity to the ripple
-    # scale is b_e dT)
+    # the ripple scale (the plant's last parameter) symbolic: xdot depends on theta_e and w_e
+    # only through T_eng, and its sensitivity to the scale is b_e dT, b_e = d xdot / d T_eng
     scale = ca.SX.sym("scale")
-    p = ca.vertcat(setup.p[:-1], scale)
-    xdot_s, y_s, _ = event_plant(v.engine.cylinders)(xs, us, ws, p)
+    xdot, y, _ = event_plant(v.engine.cylinders)(xs, us, ws, ca.vertcat(setup.p[:-1], scale))
+    Y = {n: y[i] for i, n in enumerate(PLANT_OUTPUTS)}
     jac = ca.Function("ripple_jac", [xs, us, ws, scale], [
         ca.jacobian(xdot, xs), ca.jacobian(xdot, us), ca.jacobian(Y["T_eng"], xs),
-        ca.jacobian(xdot_s, scale), y_s[_Y["dT_eng"]], ca.jacobian(Y["a_x"], xs),
+        ca.jacobian(xdot, scale), Y["dT_eng"], ca.jacobian(Y["a_x"], xs),
         ca.jacobian(Y["w_d"] - Y["w_b"], xs)])
     x0 = np.asarray(setup.x0, dtype=float).copy()
     x0[0] = 0.3  # a crank angle with ripple, so that b_e = (d xdot/d scale) / dT is defined
