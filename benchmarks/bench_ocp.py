@@ -15,7 +15,9 @@ Run: ``/tmp/venv/bin/python benchmarks/bench_ocp.py [--repeats 5] [--quick] [--j
 3. Solve time for N = 250, 500, 1000, 2000, 4000 over the same 1 s horizon, and the growth
    exponent fitted to ``t = c N^p`` (least squares in log-log).
 
-The machine has 2 cores shared with other work: timings are noisy; medians help.
+The machine has 2 cores shared with other work: timings are noisy; medians help. MUMPS's
+OpenBLAS runs on one thread unless ``OPENBLAS_NUM_THREADS`` / ``OMP_NUM_THREADS`` say otherwise
+(``blas_threads`` in the JSON).
 """
 
 from __future__ import annotations
@@ -78,7 +80,8 @@ def timed_solves(ocp: TorqueOCP, setup, tr: Transcription, repeats: int) -> dict
             status.append(f"failed: {getattr(exc, 'solver_status', exc)}")
             break
     return {"N": nlp.N, "solver": tr.solver, "build_time_s": build,
-            "jit": nlp._stage_nlp.jit_info, "solve_times_s": times,
+            "jit": nlp._stage_nlp.jit_info, "blas_threads": nlp.blas_threads,
+            "solve_times_s": times,
             "median_solve_s": statistics.median(times) if times else None,
             "iterations": its, "status": status, "objective": obj}
 

@@ -63,6 +63,7 @@ or a limit re-solves without rebuilding.
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import math
 import os
@@ -736,6 +737,31 @@ def _collocation_coefficients(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return C, D, B
 
 
+def _single_thread_blas() -> str:
+    """Run the OpenBLAS that CasADi bundles for MUMPS on one thread; returns a note.
+
+    MUMPS's fronts here are small (the KKT matrix is banded), so BLAS threads only compete
+    with the stage functions' threads for the cores: one thread takes about 10 % off an IPOPT
+    solve on two cores. ``OPENBLAS_NUM_THREADS`` or ``OMP_NUM_THREADS``, when set, are left to
+    rule.
+    """
+    global _BLAS_NOTE
+    if _BLAS_NOTE is None:
+        if os.environ.get("OPENBLAS_NUM_THREADS") or os.environ.get("OMP_NUM_THREADS"):
+            _BLAS_NOTE = "as the environment sets"
+        else:
+            lib = Path(ca.__file__).parent / "libcasadi-tp-openblas.so.0"
+            try:
+                ctypes.CDLL(str(lib)).openblas_set_num_threads(1)
+                _BLAS_NOTE = "1 thread"
+            except (OSError, AttributeError):
+                _BLAS_NOTE = "left as it is (no bundled OpenBLAS found)"
+    return _BLAS_NOTE
+
+
+_BLAS_NOTE: str | None = None
+
+
 class EventNLP:
     """A built torque OCP for one event setup: the NLP, its layout and its bounds.
 
@@ -762,6 +788,7 @@ class EventNLP:
         self._stage_nlp = _StageNLP(nx, nv, len(_PG), len(_PQ), N, self._stage, self._term,
                                     tr.hessian, tr.jit)
         opts = self._solver_options(progress=False)
+        self.blas_threads = _single_thread_blas()
         self.solver = self._stage_nlp.nlp(tr.solver, opts)
         self.g_fun = self._stage_nlp.constraint_function
         self.build_time_s = time.perf_counter() - t0
@@ -854,7 +881,13 @@ class EventNLP:
                               "acceptable_tol": max(tr.tol * 100, 1e-4),
                               "mu_strategy": "adaptive", "max_iter": tr.max_iter,
                               "linear_solver": "mumps", "bound_relax_factor": 1e-9,
-                              "nlp_scaling_method": "none"},
+                              "nlp_scaling_method": "none",
+                              # MUMPS's work space sized to its estimate (default: 11 times
+                              # it, allocated at every factorisation): 5 % off the reference
+                              # solve (benchmarks/bench_ocp.py). (Skipping the iterative
+                              # refinement, min_refinement_steps = 0, took 5 % more off, but
+                              # stop-ocp.toml no longer converged.)
+                              "mumps_mem_percent": 5},
                     "print_time": False}
         return {"fatrop": {"print_level": 5 if progress else 0, "tol": tr.tol,
                            "max_iter": tr.max_iter, "mu_init": 1e-2},
@@ -1234,6 +1267,15 @@ def _interp_rows(t: np.ndarray, tp: np.ndarray, Y: np.ndarray) -> np.ndarray:
     return np.column_stack([np.interp(t, tp, Y[:, i]) for i in range(Y.shape[1])])
 
 
+def _warp_time(t: np.ndarray, T_c: float, T_w: float, t_end: float) -> np.ndarray:
+    """Times ``t`` of a plan with cranking time ``T_c`` on the clock of one with ``T_w``:
+    the crank ``[0, T_c]`` maps onto ``[0, T_w]`` and what follows onto ``[T_w, t_end]``, so
+    that a previous solution warm-starts another cranking time phase by phase."""
+    t = np.asarray(t, dtype=float)
+    after = T_w + (t - T_c) * (t_end - T_w) / max(t_end - T_c, 1e-12)
+    return np.where(t <= 0, t, np.where(t <= T_c, t * T_w / T_c, after))
+
+
 def _node_outputs(nlp: EventNLP, X: np.ndarray, U: np.ndarray, t: np.ndarray,
                   pg: np.ndarray) -> dict[str, np.ndarray]:
     pl = nlp.plant
@@ -1303,7 +1345,7 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
     spec = setup.spec
     Ts = spec.control_period_s
     pg = nlp.global_params(lim)
-    stats: dict[str, Any] = {"free_time": free}
+    stats: dict[str, Any] = {"free_time": free, "blas_threads": nlp.blas_threads}
     t_start = time.perf_counter()
     # warm start
     xs, t_sim, u_sim = _warm_start(nlp, T_c0 if warm is None else warm.crank_time_s)
@@ -1315,8 +1357,9 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
         if warm is not None:
             Xw = np.column_stack([warm.states[n] for n in OCP_STATES])
             Uw = np.column_stack([warm.controls["T_MG1_cmd"], warm.controls["T_MG2_cmd"]])
-            X = _interp_rows(t, warm.t_s, Xw)
-            U = _interp_rows(t[:-1], warm.t_s[:-1], Uw)
+            tw = _warp_time(t, T_c, warm.crank_time_s, spec.duration_s)
+            X = _interp_rows(tw, warm.t_s, Xw)
+            U = _interp_rows(tw[:-1], warm.t_s[:-1], Uw)
             X[:, 13] = T_c
         else:
             xp = _interp_rows(t, t_sim, xs)

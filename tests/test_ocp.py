@@ -21,6 +21,7 @@ from hevopt.ocp import (
     OCPLimits,
     TorqueOCP,
     Transcription,
+    _warp_time,
     build_event_nlp,
     ocp_feedback_strategy,
     ocp_strategy,
@@ -301,3 +302,37 @@ def test_ripple_robust_weight_is_read_from_the_file(tmp_path):
     bad = _write(tmp_path, "bad.toml", extra_ocp="[ocp.weights]\nripple_robust = -1")
     with pytest.raises(Exception, match="ripple_robust"):
         load_problem(bad)
+
+
+def test_a_solution_warm_starts_another_cranking_time_phase_by_phase(small_start):
+    problem, setup, nlp, sol = small_start
+    spec = problem.spec
+    T_w, T, end = sol.crank_time_s, 0.16, setup.spec.duration_s
+    t = np.array([-0.01, 0.0, 0.5 * T, T, 0.5 * (T + end), end])
+    tw = _warp_time(t, T, T_w, end)
+    # the pre-phase is untouched, the crank and what follows map onto the solution's own
+    assert tw[0] == -0.01 and tw[1] == 0.0 and tw[-1] == pytest.approx(end)
+    assert tw[2] == pytest.approx(0.5 * T_w) and tw[3] == pytest.approx(T_w)
+    assert tw[4] == pytest.approx(0.5 * (T_w + end)) and np.all(np.diff(tw) > 0)
+    warm = solve_event_ocp(spec.ocp, setup, spec.transcription, nlp=nlp, crank_time_s=(T, T),
+                           warm=sol)
+    assert warm.crank_time_s == pytest.approx(T)
+    assert warm.stats["warm_start"] == "previous solution"
+    assert warm.states["w_e"][-1] >= setup.vehicle.engine.idle_speed_rad_s - 1e-3
+
+
+def test_mumps_blas_runs_on_one_thread_unless_the_environment_says_otherwise(small_start):
+    import ctypes
+    import os
+    from pathlib import Path
+
+    import casadi as ca
+
+    _, _, nlp, sol = small_start
+    assert sol.stats["blas_threads"] == nlp.blas_threads
+    lib = Path(ca.__file__).parent / "libcasadi-tp-openblas.so.0"
+    if os.environ.get("OPENBLAS_NUM_THREADS") or os.environ.get("OMP_NUM_THREADS"):
+        assert nlp.blas_threads == "as the environment sets"
+    elif lib.exists():
+        assert nlp.blas_threads == "1 thread"
+        assert ctypes.CDLL(str(lib)).openblas_get_num_threads() == 1

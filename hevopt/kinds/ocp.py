@@ -312,7 +312,8 @@ def solve(problem: Problem, *, progress: bool = False) -> OCPResult:
                 if first.solver_status and "Infeasible" in first.solver_status:
                     raise
                 # the compensation strategy's warm start was not good enough: start again
-                # from the optimal solution
+                # from the optimal solution, its phases stretched to T (starting there first
+                # was measured: no faster overall, and other local optima)
                 s = solve_event_ocp(spec.ocp, plan, spec.transcription, nlp=nlp,
                                     crank_time_s=(T, T), warm=sol)
         except NoSolutionError as exc:
