@@ -55,11 +55,9 @@ def reference(N: int = 1000, solver: str = "ipopt", robust: bool = False):
     problem = load_problem(ROOT / "problems" / "crank-ocp.toml")
     spec = problem.spec
     setup = event_setup(spec.event, problem.vehicle)
-    ocp = replace(spec.ocp, crank_time_s=(T_CRANK, T_CRANK))
-    if robust:
-        ocp = replace(ocp, feedback_gain=spec.strategy_options["ocp_feedback"].resolve())
-    else:
-        ocp = replace(ocp, weights=replace(ocp.weights, ripple_robust=0.0))
+    ocp = replace(spec.planned_ocp(), crank_time_s=(T_CRANK, T_CRANK))
+    if not robust:
+        ocp = replace(ocp, weights=replace(ocp.weights, ripple_robust=0.0), feedback_gain=None)
     tr = replace(spec.transcription, N=N, solver=solver)
     return ocp, setup, tr
 

@@ -64,6 +64,7 @@ or a limit re-solves without rebuilding.
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import math
 import os
@@ -737,29 +738,26 @@ def _collocation_coefficients(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return C, D, B
 
 
+CASADI_OPENBLAS = Path(ca.__file__).parent / "libcasadi-tp-openblas.so.0"
+"""The OpenBLAS that CasADi bundles (MUMPS's BLAS)."""
+
+
+@functools.cache
 def _single_thread_blas() -> str:
-    """Run the OpenBLAS that CasADi bundles for MUMPS on one thread; returns a note.
+    """Run the OpenBLAS that CasADi bundles for MUMPS on one thread (once); returns a note.
 
     MUMPS's fronts here are small (the KKT matrix is banded), so BLAS threads only compete
     with the stage functions' threads for the cores: one thread takes about 10 % off an IPOPT
     solve on two cores. ``OPENBLAS_NUM_THREADS`` or ``OMP_NUM_THREADS``, when set, are left to
     rule.
     """
-    global _BLAS_NOTE
-    if _BLAS_NOTE is None:
-        if os.environ.get("OPENBLAS_NUM_THREADS") or os.environ.get("OMP_NUM_THREADS"):
-            _BLAS_NOTE = "as the environment sets"
-        else:
-            lib = Path(ca.__file__).parent / "libcasadi-tp-openblas.so.0"
-            try:
-                ctypes.CDLL(str(lib)).openblas_set_num_threads(1)
-                _BLAS_NOTE = "1 thread"
-            except (OSError, AttributeError):
-                _BLAS_NOTE = "left as it is (no bundled OpenBLAS found)"
-    return _BLAS_NOTE
-
-
-_BLAS_NOTE: str | None = None
+    if os.environ.get("OPENBLAS_NUM_THREADS") or os.environ.get("OMP_NUM_THREADS"):
+        return "as the environment sets"
+    try:
+        ctypes.CDLL(str(CASADI_OPENBLAS)).openblas_set_num_threads(1)
+    except (OSError, AttributeError):
+        return "left as it is (no bundled OpenBLAS found)"
+    return "1 thread"
 
 
 class EventNLP:

@@ -324,13 +324,11 @@ def test_a_solution_warm_starts_another_cranking_time_phase_by_phase(small_start
 def test_mumps_blas_runs_on_one_thread_unless_the_environment_says_otherwise(small_start):
     import ctypes
     import os
-    from pathlib import Path
 
-    import casadi as ca
+    from hevopt.ocp import CASADI_OPENBLAS as lib
 
     _, _, nlp, sol = small_start
     assert sol.stats["blas_threads"] == nlp.blas_threads
-    lib = Path(ca.__file__).parent / "libcasadi-tp-openblas.so.0"
     if os.environ.get("OPENBLAS_NUM_THREADS") or os.environ.get("OMP_NUM_THREADS"):
         assert nlp.blas_threads == "as the environment sets"
     elif lib.exists():

@@ -101,6 +101,15 @@ class OCPProblemSpec:
     perturbations: tuple[PlantPerturbation, ...]
     pareto_crank_times_s: tuple[float, ...] = ()
 
+    def planned_ocp(self) -> TorqueOCP:
+        """The OCP as it is planned: with a ripple-robustness term and ``ocp_feedback``
+        among the strategies, its ripple path in closed loop with that strategy's ``f``."""
+        ocp = self.ocp
+        if ocp.weights.ripple_robust > 0 and ocp.feedback_gain is None and \
+                "ocp_feedback" in self.strategies:
+            ocp = replace(ocp, feedback_gain=self.strategy_options["ocp_feedback"].resolve())
+        return ocp
+
     def to_dict(self) -> dict[str, Any]:
         return {"event": self.event, "ocp": self.ocp, "transcription": self.transcription,
                 "strategies": list(self.strategies),
@@ -272,12 +281,7 @@ def solve(problem: Problem, *, progress: bool = False) -> OCPResult:
     spec: OCPProblemSpec = problem.spec
     t0 = time.perf_counter()
     plan = event_setup(spec.event, problem.vehicle)
-    ocp = spec.ocp
-    if ocp.weights.ripple_robust > 0 and ocp.feedback_gain is None and \
-            "ocp_feedback" in spec.strategies:
-        # the ripple path in closed loop with the feedback the plan will run with
-        ocp = replace(ocp, feedback_gain=spec.strategy_options["ocp_feedback"].resolve())
-        spec = replace(spec, ocp=ocp)
+    spec = replace(spec, ocp=spec.planned_ocp())
     nlp = build_event_nlp(spec.ocp, plan, spec.transcription)
     if progress:
         print(f"  torque OCP ({spec.ocp.event}): N = {nlp.N}, {spec.transcription.method}, "
