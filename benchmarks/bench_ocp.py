@@ -1,19 +1,22 @@
 """Speed of the torque OCP (issue 5), printed, never asserted.
 
-Run: ``/tmp/venv/bin/python benchmarks/bench_ocp.py [--repeats 5] [--quick] [--json out.json]``
+Run: ``python benchmarks/bench_ocp.py [--repeats 5] [--quick] [--json out.json]``
 
 1. The reference cranking OCP (``problems/crank-ocp.toml`` with the cranking time given,
-   0.5 s, so every solve is the same problem, and without its ripple-robustness term, the
+   0.5 s, so every solve is the same problem, and without its robustness terms, the
    nominal objective the issue's figures refer to) at 1 ms intervals, N = 1000: NLP build time
    (transcription, stage derivatives, solver set-up; with the compiled stage functions from
    the on-disk cache, and once more compiled from scratch into an empty cache) and the
    median solve time over ``--repeats`` solves from the same warm start. IPOPT and fatrop;
-   once more with the file's ripple-robustness term.
+   the stage derivatives lifted (hevopt's) against CasADi's AD straight through the engine
+   torque (the baseline, same run); once more with the file's robustness terms.
 2. The same NLP written as a user first writes it: CasADi ``Opti`` (MX), a loop over the
    intervals calling the same stage expressions, default options; its build and solve time
    and hevopt's speed-up.
 3. Solve time for N = 250, 500, 1000, 2000, 4000 over the same 1 s horizon, and the growth
    exponent fitted to ``t = c N^p`` (least squares in log-log).
+4. The same with the file's robustness terms in the objective (``ripple_robust``,
+   ``crank_robust``).
 
 The machine has 2 cores shared with other work: timings are noisy; medians help. MUMPS's
 OpenBLAS runs on one thread unless ``OPENBLAS_NUM_THREADS`` / ``OMP_NUM_THREADS`` say otherwise
@@ -57,14 +60,16 @@ def reference(N: int = 1000, solver: str = "ipopt", robust: bool = False):
     setup = event_setup(spec.event, problem.vehicle)
     ocp = replace(spec.planned_ocp(), crank_time_s=(T_CRANK, T_CRANK))
     if not robust:
-        ocp = replace(ocp, weights=replace(ocp.weights, ripple_robust=0.0), feedback_gain=None)
+        ocp = replace(ocp, weights=replace(ocp.weights, ripple_robust=0.0, crank_robust=0.0),
+                      feedback_gain=None)
     tr = replace(spec.transcription, N=N, solver=solver)
     return ocp, setup, tr
 
 
-def timed_solves(ocp: TorqueOCP, setup, tr: Transcription, repeats: int) -> dict:
+def timed_solves(ocp: TorqueOCP, setup, tr: Transcription, repeats: int, *,
+                 lifted: bool = True) -> dict:
     t0 = time.perf_counter()
-    nlp = build_event_nlp(ocp, setup, tr)
+    nlp = build_event_nlp(ocp, setup, tr, lifted=lifted)
     build = time.perf_counter() - t0
     times, its, status, obj = [], [], [], []
     for _ in range(repeats):
@@ -77,11 +82,23 @@ def timed_solves(ocp: TorqueOCP, setup, tr: Transcription, repeats: int) -> dict
         except Exception as exc:  # noqa: BLE001 - a failed solve is a result here
             status.append(f"failed: {getattr(exc, 'solver_status', exc)}")
             break
-    return {"N": nlp.N, "solver": tr.solver, "build_time_s": build,
+    st = nlp.solver.stats()
+    per_call = {k[len("t_wall_"):]: st[k] / st["n_call_" + k[len("t_wall_"):]]
+                for k in st if k.startswith("t_wall_nlp") and st.get("n_call_" + k[7:])}
+    return {"N": nlp.N, "solver": tr.solver, "build_time_s": build, "lifted": lifted,
+            "stage_instructions": _instructions(ocp, setup, tr, lifted),
+            "eval_time_per_call_s": per_call,
             "jit": nlp._stage_nlp.jit_info, "blas_threads": nlp.blas_threads,
             "solve_times_s": times,
             "median_solve_s": statistics.median(times) if times else None,
             "iterations": its, "status": status, "objective": obj}
+
+
+def _instructions(ocp: TorqueOCP, setup, tr: Transcription, lifted: bool) -> dict:
+    """Operations of the (uncompiled) stage functions: what one interval costs."""
+    snlp = build_event_nlp(ocp, setup, replace(tr, jit=False), lifted=lifted)._stage_nlp
+    return {n: getattr(snlp, n).n_instructions() for n in ("f_eval", "f_grad", "f_jac",
+                                                            "f_hess")}
 
 
 def opti_baseline(ocp: TorqueOCP, setup, tr: Transcription) -> dict:
@@ -112,7 +129,7 @@ def opti_baseline(ocp: TorqueOCP, setup, tr: Transcription) -> dict:
     P = opti.parameter(pg.size)
     J = 0
     for k in range(N):
-        xn, c, l, _ = nlp._stage(Z[:, k], P, ca.DM(grid["Q"][:, k]))
+        xn, c, l, _ = nlp._stage(Z[:, k], P, ca.DM(grid["Q"][:, k]), nlp.plant.engine)
         nxt = Z[:nx, k + 1] if k + 1 < N else XN
         opti.subject_to(nxt == xn)
         lo = b["lbg"][k * (nx + 6) + nx: (k + 1) * (nx + 6)]
@@ -144,10 +161,10 @@ def opti_baseline(ocp: TorqueOCP, setup, tr: Transcription) -> dict:
             "iterations": its}
 
 
-def growth(Ns: list[int], repeats: int) -> dict:
+def growth(Ns: list[int], repeats: int, robust: bool = False) -> dict:
     rows = []
     for N in Ns:
-        ocp, setup, tr = reference(N)
+        ocp, setup, tr = reference(N, robust=robust)
         r = timed_solves(ocp, setup, tr, repeats)
         rows.append(r)
         print(f"  N = {N:5d}: build {r['build_time_s']:.2f} s, median solve "
@@ -188,17 +205,19 @@ def main() -> None:
     out: dict = {"machine": {"cpus": os.cpu_count()}, "casadi": ca.__version__}
     print("1. reference cranking OCP, N = 1000 at 1 ms, cranking time 0.5 s")
     ocp, setup, tr = reference(1000)
-    with tempfile.TemporaryDirectory() as d:
-        old = os.environ.get("HEVOPT_JIT_CACHE")
-        os.environ["HEVOPT_JIT_CACHE"] = d
-        t0 = time.perf_counter()
-        cold = build_event_nlp(ocp, setup, tr)
-        out["cold_build_time_s"] = time.perf_counter() - t0
-        if old is None:
-            del os.environ["HEVOPT_JIT_CACHE"]
-        else:
-            os.environ["HEVOPT_JIT_CACHE"] = old
-        print(f"  cold build (compiling the stage functions): {out['cold_build_time_s']:.2f} s "
+    for lifted, key in ((True, "cold_build_time_s"), (False, "cold_build_time_s_direct")):
+        with tempfile.TemporaryDirectory() as d:
+            old = os.environ.get("HEVOPT_JIT_CACHE")
+            os.environ["HEVOPT_JIT_CACHE"] = d
+            t0 = time.perf_counter()
+            cold = build_event_nlp(ocp, setup, tr, lifted=lifted)
+            out[key] = time.perf_counter() - t0
+            if old is None:
+                del os.environ["HEVOPT_JIT_CACHE"]
+            else:
+                os.environ["HEVOPT_JIT_CACHE"] = old
+        print(f"  cold build (compiling the stage functions), derivatives "
+              f"{'lifted' if lifted else 'direct'}: {out[key]:.2f} s "
               f"({cold._stage_nlp.jit_info})")
     build_event_nlp(ocp, setup, tr)  # make sure the default cache is warm
     for solver, hess in (("ipopt", "exact"), ("fatrop", "exact"), ("ipopt", "gauss-newton"),
@@ -211,11 +230,22 @@ def main() -> None:
         print(f"  {solver:6s} ({hess:12s}): build {r['build_time_s']:.2f} s, median solve "
               f"{_f(r['median_solve_s'])} s over {len(r['solve_times_s'])}, iterations "
               f"{r['iterations']}, status {r['status']}", flush=True)
+    print("  stage derivatives through the engine torque, lifted (hevopt) against CasADi's AD "
+          "straight through it (the baseline), IPOPT:")
+    direct = timed_solves(ocp, setup, tr, args.repeats, lifted=False)
+    out["ipopt_direct_derivatives"] = direct
+    for name, r in (("lifted", out["ipopt"]), ("direct", direct)):
+        ins, pc = r["stage_instructions"], r["eval_time_per_call_s"]
+        print(f"    {name}: instructions per interval jac {ins['f_jac']}, hess {ins['f_hess']}; "
+              f"per NLP call jac_g {1e3 * pc.get('nlp_jac_g', math.nan):.2f} ms, hess_l "
+              f"{1e3 * pc.get('nlp_hess_l', math.nan):.2f} ms; median solve "
+              f"{_f(r['median_solve_s'])} s, iterations {r['iterations']}", flush=True)
     o, s, t = reference(1000, "ipopt", robust=True)
     rob = timed_solves(o, s, t, 1)
     out["ipopt_ripple_robust"] = rob
-    print(f"  ipopt with the ripple-robustness term (ripple_robust = {o.weights.ripple_robust:g}):"
-          f" build {rob['build_time_s']:.2f} s, solve {_f(rob['median_solve_s'])} s, iterations "
+    print(f"  ipopt with the file's robustness terms (ripple_robust = {o.weights.ripple_robust:g}, "
+          f"crank_robust = {o.weights.crank_robust:g}): build {rob['build_time_s']:.2f} s, "
+          f"solve {_f(rob['median_solve_s'])} s, iterations "
           f"{rob['iterations']}, status {rob['status']}", flush=True)
     nojit = timed_solves(ocp, setup, replace(tr, jit=False), 1)
     out["ipopt_virtual_machine"] = nojit
@@ -257,6 +287,11 @@ def main() -> None:
     out["growth"] = g
     print(f"  fitted exponent t ~ N^p: p = {_f(g['exponent'])} (per iteration "
           f"{_f(g['exponent_per_iteration'])})")
+    print("4. growth with N, with the file's robustness terms (one solve each)")
+    gr = growth(Ns, 1, robust=True)
+    out["growth_robust"] = gr
+    print(f"  fitted exponent t ~ N^p: p = {_f(gr['exponent'])} (per iteration "
+          f"{_f(gr['exponent_per_iteration'])})")
     if args.json is not None:
         args.json.write_text(json.dumps(out, indent=2, default=str))
 

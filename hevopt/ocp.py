@@ -48,6 +48,11 @@ dT / a_ref)^2``: the body acceleration that an error ``sigma`` of the ripple mod
 ``G`` the closed-loop path from the engine's ripple to ``a_x`` (:func:`ripple_path`, with the
 feedback ``f`` the plan runs with) at the firing frequency. A plan that cancels the model ripple
 exactly is otherwise free to linger where the firing frequency is low and the path gain high.
+With ``weights.crank_robust = sigma^2 > 0`` (rad^2) it also holds ``sigma^2 (|G(j n w_e)|
+d(dT)/d theta / a_ref)^2``: ``ocp_feedback`` compensates the ripple at the *measured* crank
+angle, so an angle error ``sigma`` becomes a torque error ``sigma d(dT)/d theta`` at the
+ripple's source; a plan that passes the steep compression flanks where the path gain is high is
+exposed to it.
 
 The stage functions are evaluated for all intervals with ``map`` on ``$HEVOPT_THREADS`` threads
 (default: the machine's cores, at most 4).
@@ -55,7 +60,10 @@ The stage functions are evaluated for all intervals with ``map`` on ``$HEVOPT_TH
 NLP. Built from SX stage functions with exact first and second derivatives, derived once per
 stage and evaluated for all stages with ``map``; the Jacobian and the (block-diagonal) Hessian of
 the Lagrangian are assembled from the stage blocks and handed to the solver through its function
-cache, so neither IPOPT nor fatrop differentiates the whole NLP. The plant's parameters are
+cache, so neither IPOPT nor fatrop differentiates the whole NLP. The stage derivatives go
+through the engine torque (the plant's only crank-angle dependence, called at every RK4 stage)
+by the chain rule with its own derivatives, taken once per call (:mod:`hevopt.lifted`): half
+the instructions of CasADi's Hessian straight through it. The plant's parameters are
 numeric constants in the stage functions (folded at build time); the cruise load, limits,
 weights, ignition schedule and time grid are NLP parameters, so a sweep over the cranking time
 or a limit re-solves without rebuilding.
@@ -82,7 +90,8 @@ import numpy as np
 
 from .config import Table
 from .errors import NoSolutionError, ProblemError
-from .plant import PLANT_OUTPUTS, PLANT_STATES, event_plant
+from .lifted import LiftedDerivatives, Lifting
+from .plant import PLANT_OUTPUTS, PLANT_STATES, event_plant, event_plant_parts
 from .strategies import FeedforwardTable, Strategy, StrategyKind, parse_feedback_gain
 
 if TYPE_CHECKING:
@@ -136,7 +145,7 @@ _EL_SMOOTH_W = 100.0
 
 # global NLP parameters
 _PG = ("T_road", "fire_f0", "fire_f1", "fire_eT", "fire_t0", "fire_ramp", "P_bat", "band",
-       "margin", "w_a", "w_j", "w_r", "w_e", "w_rip")
+       "margin", "w_a", "w_j", "w_r", "w_e", "w_rip", "w_crk")
 _PQ = ("a", "b", "c", "d")
 """Per-interval parameters: ``h = a + b T_c`` and start time ``t = c + d T_c``."""
 
@@ -171,6 +180,16 @@ class OCPWeights:
     """Weight ``sigma^2`` of the ripple-robustness term: the mean square body acceleration
     that an error ``sigma`` (relative) of the engine's ripple model would cause through the
     closed-loop ripple path (:func:`ripple_path`); 0 leaves the term out."""
+    crank_robust: float = 0.0
+    """Weight ``sigma^2`` (rad^2) of the crank-angle robustness term: the mean square body
+    acceleration that an error ``sigma`` of the measured crank angle would cause through the
+    ripple compensation of ``ocp_feedback`` (a torque error ``sigma d(dT)/d theta``) and the
+    closed-loop ripple path; 0 leaves the term out."""
+
+    @property
+    def robust(self) -> bool:
+        """Whether a robustness term (and so the ripple path) is in the objective."""
+        return self.ripple_robust > 0 or self.crank_robust > 0
 
 
 @dataclass(frozen=True)
@@ -297,12 +316,15 @@ class _StageNLP:
     first derivatives are those of the stage functions, assembled blockwise; the Hessian of the
     Lagrangian is exact (``hessian="exact"``) or the Gauss-Newton ``J_r^T J_r``
     (``"gauss-newton"``, which leaves out the curvature of the dynamics and constraints).
+    ``stage`` takes a fourth argument, the function ``phi`` it calls for its nonlinearity (the
+    engine torque); with ``lifted`` the stage Jacobian and Hessian are assembled by the chain
+    rule through those calls (:mod:`hevopt.lifted`), else CasADi differentiates through them.
     """
 
     def __init__(self, nx: int, nv: int, npg: int, nq: int, N: int,
                  stage: Callable[..., tuple[ca.SX, ca.SX, ca.SX, ca.SX]],
-                 term: Callable[..., tuple[ca.SX, ca.SX]], hessian: str = "exact",
-                 jit: bool = False) -> None:
+                 term: Callable[..., tuple[ca.SX, ca.SX]], phi: ca.Function,
+                 hessian: str = "exact", jit: bool = False, lifted: bool = True) -> None:
         self.nx, self.nv, self.N, self.npg, self.nq = nx, nv, N, npg, nq
         nz = nx + nv
         self.nz = nz
@@ -310,20 +332,36 @@ class _StageNLP:
         xN = ca.SX.sym("xN", nx)
         pg = ca.SX.sym("pg", npg)
         q = ca.SX.sym("q", nq)
-        xn, c, l, r = stage(z, pg, q)
+        xn, c, l, r = stage(z, pg, q, phi)
         cN, lN = term(xN, pg)
         self.nc, self.ncN = c.numel(), cN.numel()
         lam_f = ca.SX.sym("lam_f")
         lam = ca.SX.sym("lam", nx + self.nc)
         lamN = ca.SX.sym("lamN", self.ncN)
         gk = ca.vertcat(-xn, c)
-        J = ca.jacobian(gk, z)
         lag = lam_f * l + ca.dot(lam, gk)
-        if hessian == "exact":
-            H = ca.hessian(lag, z)[0]
+        grad_l = ca.gradient(l, z)  # reverse mode on the direct graph: cheaper than lifted
+        if lifted:
+            # derivatives through phi by the chain rule, phi's taken once per call
+            lift = Lifting(phi)
+            xn_l, c_l, l_l, r_l = stage(z, pg, q, lift)
+            d = LiftedDerivatives(z, lift)
+            gk_l = ca.vertcat(-xn_l, c_l)
+            J = d.jacobian(gk_l)
+            if hessian == "exact":
+                grad_lag, H = d.gradient_hessian(lam_f * l_l + ca.dot(lam, gk_l))
+            else:
+                Jr = d.jacobian(r_l)
+                H = lam_f * ca.mtimes(Jr.T, Jr)
+                grad_lag = lam_f * grad_l + ca.mtimes(J.T, lam)
         else:
-            Jr = ca.jacobian(r, z)
-            H = lam_f * ca.mtimes(Jr.T, Jr)
+            J = ca.jacobian(gk, z)
+            grad_lag = ca.gradient(lag, z)
+            if hessian == "exact":
+                H = ca.hessian(lag, z)[0]
+            else:
+                Jr = ca.jacobian(r, z)
+                H = lam_f * ca.mtimes(Jr.T, Jr)
         Hu = ca.triu(H)
         JN = ca.jacobian(cN, xN)
         lagN = lam_f * lN + ca.dot(lamN, cN)
@@ -332,10 +370,10 @@ class _StageNLP:
         self.J_sp, self.H_sp, self.Hu_sp = J.sparsity(), H.sparsity(), Hu.sparsity()
         self.JN_sp, self.HN_sp, self.HNu_sp = JN.sparsity(), HN.sparsity(), HNu.sparsity()
         self.f_eval = ca.Function("stage_eval", [z, pg, q], [xn, c, l])
-        self.f_grad = ca.Function("stage_grad", [z, pg, q], [l, ca.gradient(l, z)])
+        self.f_grad = ca.Function("stage_grad", [z, pg, q], [l, grad_l])
         self.f_jac = ca.Function("stage_jac", [z, pg, q], [J.nz[:]])
         self.f_hess = ca.Function("stage_hess", [z, pg, q, lam_f, lam],
-                                  [H.nz[:], Hu.nz[:], ca.gradient(lag, z)])
+                                  [H.nz[:], Hu.nz[:], grad_lag])
         self.t_eval = ca.Function("term_eval", [xN, pg], [cN, lN])
         self.t_grad = ca.Function("term_grad", [xN, pg], [lN, ca.gradient(lN, xN)])
         self.t_jac = ca.Function("term_jac", [xN, pg], [JN.nz[:]])
@@ -639,6 +677,8 @@ class _Plant:
     """Numeric plant data for the OCP: coordinates and limits of the nominal vehicle."""
 
     f: ca.Function        # (xp, u, w) -> (xdot, y) with the parameters folded in
+    engine: ca.Function   # [theta_e, w_e, fired] -> [T_eng, dT(, d dT/d theta)]
+    rest: ca.Function     # (xp, u, w, [T_eng, dT]) -> (xdot, y): f = rest(.., engine(..))
     to_plant: np.ndarray  # 11 x 11: plant state from the first 11 OCP states
     to_ocp: np.ndarray    # inverse
     T_max: np.ndarray
@@ -659,6 +699,15 @@ def _plant_data(setup: EventSetup, ocp: TorqueOCP | None = None) -> _Plant:
     ws = ca.SX.sym("w", 2)
     xdot, y, _ = event_plant(v.engine.cylinders)(xs, us, ws, setup.p)
     f = ca.Function("plant_num", [xs, us, ws], [xdot, y])
+    eng_f, rest_f = event_plant_parts(v.engine.cylinders)
+    a = ca.SX.sym("a", 3)
+    e = ca.vertcat(*eng_f(a[0], a[1], a[2], setup.p))
+    if ocp is not None and ocp.weights.crank_robust > 0:
+        # the ripple's slope: a crank-angle error sigma shifts the compensation by sigma dT_theta
+        e = ca.vertcat(e, ca.jacobian(e[1], a[0]))
+    engine = ca.Function("engine_num", [a], [e])
+    es = ca.SX.sym("e", 2)
+    rest = ca.Function("plant_rest_num", [xs, us, ws, es], rest_f(xs, us, ws, setup.p, es)[:2])
     # OCP coordinates: motor speeds instead of carrier and ring speeds (Eq. 14)
     G = np.array([[1 - g.i01, g.i01], [1 - g.i02, g.i02]])
     to_plant = np.eye(11)
@@ -666,10 +715,10 @@ def _plant_data(setup: EventSetup, ocp: TorqueOCP | None = None) -> _Plant:
     to_ocp = np.eye(11)
     to_ocp[5:7, 5:7] = G
     path = None
-    if ocp is not None and ocp.weights.ripple_robust > 0:
+    if ocp is not None and ocp.weights.robust:
         path = ripple_path(setup, ocp.feedback_gain)
     return _Plant(
-        ripple_path=path, f=f, to_plant=to_plant, to_ocp=to_ocp,
+        ripple_path=path, f=f, engine=engine, rest=rest, to_plant=to_plant, to_ocp=to_ocp,
         T_max=np.array([v.mg1.peak_torque_nm, v.mg2.peak_torque_nm]),
         P_max=np.array([v.mg1.peak_power_w, v.mg2.peak_power_w]),
         w_max=np.array([v.mg1.max_speed_rad_s, v.mg2.max_speed_rad_s]),
@@ -681,12 +730,9 @@ def _plant_data(setup: EventSetup, ocp: TorqueOCP | None = None) -> _Plant:
 _Y = {n: i for i, n in enumerate(PLANT_OUTPUTS)}
 
 
-def _ripple_accel(y: ca.SX, path: RipplePath | None) -> ca.SX:
-    """Body acceleration (m/s^2) the model ripple would cause through the ripple path at the
-    firing frequency: ``|G(j n w_e)| dT(theta_e, w_e)`` (``n`` firings per crank revolution,
-    the ripple's fundamental; 0 without a path)."""
-    if path is None:
-        return ca.SX(0)
+def _path_gain(y: ca.SX, path: RipplePath) -> ca.SX:
+    """``|G(j n w_e)|`` ((m/s^2)/(N m)): the ripple path's gain at the firing frequency (``n``
+    firings per crank revolution, the ripple's fundamental)."""
     w = path.orders * y[_Y["w_e"]]
     re = im = 0
     for lam, r in zip(path.poles, path.residues, strict=True):
@@ -694,27 +740,42 @@ def _ripple_accel(y: ca.SX, path: RipplePath | None) -> ca.SX:
         den = a * a + (w - b) ** 2
         re = re + (-a * c + d * (w - b)) / den
         im = im + (-a * d - c * (w - b)) / den
-    return ca.sqrt(re * re + im * im) * y[_Y["dT_eng"]]
+    return ca.sqrt(re * re + im * im)
 
 
-def _integrand(y: ca.SX, pgd: Mapping[str, ca.SX], pl: _Plant) -> ca.SX:
-    """The objective's integrand (dimensionless per second)."""
+def _robust_accels(y: ca.SX, e: ca.SX, pgd: Mapping[str, ca.SX], pl: _Plant
+                   ) -> list[tuple[ca.SX, ca.SX]]:
+    """``(weight, a)`` of the robustness terms: the body acceleration (m/s^2) that a unit
+    error would cause through the ripple path, ``|G| dT`` for the ripple model's scale and
+    ``|G| d(dT)/d theta`` for the measured crank angle (rad) of the compensation."""
+    if pl.ripple_path is None:
+        return []
+    gain = _path_gain(y, pl.ripple_path)
+    out = [(pgd["w_rip"], gain * e[1])]
+    if e.numel() > 2:
+        out.append((pgd["w_crk"], gain * e[2]))
+    return out
+
+
+def _integrand(y: ca.SX, e: ca.SX, pgd: Mapping[str, ca.SX], pl: _Plant) -> ca.SX:
+    """The objective's integrand (dimensionless per second); ``e`` the engine's torque terms
+    (:attr:`_Plant.engine`)."""
     p_bat = (_electrical_upper(y[_Y["P_mg1"]], pl.eff[0])
              + _electrical_upper(y[_Y["P_mg2"]], pl.eff[1]))
     out = (pgd["w_a"] * (y[_Y["a_x"]] / A_REF) ** 2 + pgd["w_j"] * (y[_Y["jerk"]] / J_REF) ** 2
            + pgd["w_e"] * p_bat / P_REF)
-    if pl.ripple_path is not None:
-        out = out + pgd["w_rip"] * (_ripple_accel(y, pl.ripple_path) / A_REF) ** 2
+    for wt, a in _robust_accels(y, e, pgd, pl):
+        out = out + wt * (a / A_REF) ** 2
     return out
 
 
-def _residuals(y: ca.SX, pgd: Mapping[str, ca.SX], weight: ca.SX, pl: _Plant) -> list[ca.SX]:
+def _residuals(y: ca.SX, e: ca.SX, pgd: Mapping[str, ca.SX], weight: ca.SX, pl: _Plant
+               ) -> list[ca.SX]:
     """Least-squares residuals ``r`` of the quadratic terms: ``r^T r / 2`` is their share of
     the quadrature with ``weight`` (for the Gauss-Newton Hessian)."""
     res = [ca.sqrt(2 * weight * pgd["w_a"]) * y[_Y["a_x"]] / A_REF,
            ca.sqrt(2 * weight * pgd["w_j"]) * y[_Y["jerk"]] / J_REF]
-    if pl.ripple_path is not None:
-        res.append(ca.sqrt(2 * weight * pgd["w_rip"]) * _ripple_accel(y, pl.ripple_path) / A_REF)
+    res += [ca.sqrt(2 * weight * wt) * a / A_REF for wt, a in _robust_accels(y, e, pgd, pl)]
     return res
 
 
@@ -767,7 +828,8 @@ class EventNLP:
     time grid, the warm start and the limits as numbers, so sweeps and the polish re-use it.
     """
 
-    def __init__(self, ocp: TorqueOCP, setup: EventSetup, tr: Transcription) -> None:
+    def __init__(self, ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
+                 lifted: bool = True) -> None:
         t0 = time.perf_counter()
         self.ocp, self.setup, self.tr = ocp, setup, tr
         spec = setup.spec
@@ -784,7 +846,7 @@ class EventNLP:
             nv = nu + tr.degree * nx
         self.nv = nv
         self._stage_nlp = _StageNLP(nx, nv, len(_PG), len(_PQ), N, self._stage, self._term,
-                                    tr.hessian, tr.jit)
+                                    self.plant.engine, tr.hessian, tr.jit, lifted)
         opts = self._solver_options(progress=False)
         self.blas_threads = _single_thread_blas()
         self.solver = self._stage_nlp.nlp(tr.solver, opts)
@@ -806,12 +868,20 @@ class EventNLP:
             (t - t_ev) / pgd["fire_ramp"])
         return x, u, pgd, h, t, fired
 
-    def _stage(self, z: ca.SX, pg: ca.SX, q: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    def _stage(self, z: ca.SX, pg: ca.SX, q: ca.SX, engine: Callable[[ca.SX], ca.SX]
+               ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+        """One interval: ``(x_next, c, l, r)``; ``engine([theta_e, w_e, fired]) -> [T_eng,
+        dT]`` is the plant's engine torque (or a :class:`~hevopt.lifted.Lifting` of it)."""
         pl = self.plant
+
+        def f(xk: ca.SX, u: ca.SX, w: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+            e = engine(ca.vertcat(xk[0], xk[4], w[0]))
+            return (*pl.rest(xk, u, w, e[:2]), e)
+
         x, u, pgd, h, _, fired = self._unpack(z, pg, q)
         w = ca.vertcat(fired, pgd["T_road"])
         xp = ca.mtimes(ca.DM(pl.to_plant), x[:11])
-        _, y0 = pl.f(xp, u, w)
+        _, y0, _ = f(xp, u, w)
         if self.tr.method == "multiple-shooting":
             m = self.tr.rk4_steps
             dt = h / m
@@ -819,13 +889,13 @@ class EventNLP:
             res: list[ca.SX] = []
             xk = xp
             for _ in range(m):
-                k1, y1 = pl.f(xk, u, w)
-                k2, y2 = pl.f(xk + dt / 2 * k1, u, w)
-                k3, y3 = pl.f(xk + dt / 2 * k2, u, w)
-                k4, y4 = pl.f(xk + dt * k3, u, w)
-                for wq, yq in ((1, y1), (2, y2), (2, y3), (1, y4)):
-                    quad = quad + wq * dt / 6 * _integrand(yq, pgd, pl)
-                    res += _residuals(yq, pgd, wq * dt / 6, pl)
+                k1, y1, e1 = f(xk, u, w)
+                k2, y2, e2 = f(xk + dt / 2 * k1, u, w)
+                k3, y3, e3 = f(xk + dt / 2 * k2, u, w)
+                k4, y4, e4 = f(xk + dt * k3, u, w)
+                for wq, yq, eq in ((1, y1, e1), (2, y2, e2), (2, y3, e3), (1, y4, e4)):
+                    quad = quad + wq * dt / 6 * _integrand(yq, eq, pgd, pl)
+                    res += _residuals(yq, eq, pgd, wq * dt / 6, pl)
                 xk = xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             xp_next = xk
             coll = ca.DM(0, 1)
@@ -841,10 +911,10 @@ class EventNLP:
             xp_next = D[0] * pts[0]
             for j in range(1, d + 1):
                 xd = sum(C[r, j] * pts[r] for r in range(d + 1))
-                fj, yj = pl.f(pts[j], u, w)
+                fj, yj, ej = f(pts[j], u, w)
                 eqs.append((h * fj - xd) / _XSCALE[:11] * 1e-3 / self.h0)
-                quad = quad + B[j] * h * _integrand(yj, pgd, pl)
-                res += _residuals(yj, pgd, B[j] * h, pl)
+                quad = quad + B[j] * h * _integrand(yj, ej, pgd, pl)
+                res += _residuals(yj, ej, pgd, B[j] * h, pl)
                 xp_next = xp_next + D[j] * pts[j]
             coll = ca.vertcat(*eqs)
         u_prev = x[11:13]
@@ -968,7 +1038,7 @@ class EventNLP:
         vals = dict(T_road=setup.T_road_nm, fire_f0=f0, fire_f1=f1, fire_eT=eT, fire_t0=t0,
                     fire_ramp=spec.fire_ramp_s, P_bat=P_bat, band=lim.wheel_torque_band_nm,
                     margin=lim.limit_margin, w_a=wt.accel, w_j=wt.jerk, w_r=wt.torque_rate,
-                    w_e=wt.energy, w_rip=wt.ripple_robust)
+                    w_e=wt.energy, w_rip=wt.ripple_robust, w_crk=wt.crank_robust)
         return np.array([vals[k] for k in _PG], dtype=float)
 
     def bounds(self, grid: Mapping[str, Any], crank: tuple[float, float], x0: np.ndarray,
@@ -1173,9 +1243,15 @@ class _Progress(ca.Callback):
         return [0]
 
 
-def build_event_nlp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription) -> EventNLP:
-    """Build the NLP of ``ocp`` on ``setup`` (nominal plant) with transcription ``tr``."""
-    return EventNLP(ocp, setup, tr)
+def build_event_nlp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
+                    lifted: bool = True) -> EventNLP:
+    """Build the NLP of ``ocp`` on ``setup`` (nominal plant) with transcription ``tr``.
+
+    ``lifted=False`` derives the stage Jacobian and Hessian by CasADi's AD straight through
+    the engine torque instead of by the chain rule through it (:mod:`hevopt.lifted`): the same
+    derivatives at about twice the cost, for comparisons.
+    """
+    return EventNLP(ocp, setup, tr, lifted=lifted)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1684,9 +1760,10 @@ def resimulate(sol: OCPSolution, nlp: EventNLP, *, rtol: float = 1e-10, atol: fl
     u = ca.SX.sym("u", 2)
     w = ca.SX.sym("w", 2)
     h = ca.SX.sym("h")
-    xdot, y = pl.f(x, u, w)
+    e = pl.engine(ca.vertcat(x[0], x[4], w[0]))
+    xdot, y = pl.rest(x, u, w, e[:2])
     pgs = {k: ca.SX(v) for k, v in pgd.items()}
-    L = _integrand(y, pgs, pl)
+    L = _integrand(y, e, pgs, pl)
     dae = {"x": x, "p": ca.vertcat(u, w, h), "ode": h * xdot, "quad": h * L}
     F = ca.integrator("resim", "cvodes", dae, 0.0, 1.0,
                       {"abstol": atol, "reltol": rtol, "max_num_steps": 100000})
@@ -1800,7 +1877,7 @@ def parse_ocp_table(t: Table | None, event: str | None = None) -> dict[str, Any]
         d = OCPWeights()
         out["weights"] = OCPWeights(**{k: w.number(k, getattr(d, k), nonnegative=True)
                                        for k in ("accel", "jerk", "torque_rate", "energy",
-                                                 "ripple_robust")})
+                                                 "ripple_robust", "crank_robust")})
         if out["weights"].accel <= 0:
             raise w.error("accel", out["weights"].accel, "a positive weight is expected")
         w.done()
@@ -1845,7 +1922,7 @@ _SOLVED: dict[Any, OCPSolution] = {}
 def _strategy_solution(opts: OCPStrategyOptions, setup: EventSetup,
                        feedback_gain: float | None = None) -> OCPSolution:
     f = dict(opts.fields)
-    if feedback_gain is not None and f.get("weights", OCPWeights()).ripple_robust > 0:
+    if feedback_gain is not None and f.get("weights", OCPWeights()).robust:
         f["feedback_gain"] = feedback_gain
     tr = f.pop("transcription", Transcription())
     key = (setup.spec, setup.vehicle.digest(), repr(sorted((k, repr(v)) for k, v in f.items())),

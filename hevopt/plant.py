@@ -20,6 +20,8 @@ torque OCP and the tests all use::
 
 The engine torque is ``T_steady(w_e) + ripple_scale dT(theta_e, w_e)`` from
 :func:`hevopt.models.engine.engine_torque`, so the plant is smooth (C-infinity) in x and p.
+:func:`event_plant_parts` gives the same plant split at the engine torque (the torque OCP takes
+its derivatives through it by the chain rule, :mod:`hevopt.lifted`).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ __all__ = [
     "PLANT_PARAMS",
     "PLANT_STATES",
     "event_plant",
+    "event_plant_parts",
     "index",
     "plant_param_vector",
 ]
@@ -103,29 +106,74 @@ def event_plant(cylinders: int = 4) -> ca.Function:
     cylinders
         Number of evenly fired cylinders of the engine (structural).
     """
+    x, u, w, p = _plant_symbols()
+    T_eng, dT = _engine_terms(cylinders)(x[0], x[4], w[0], p)
+    xdot, y, energy = _plant_equations(x, u, w, p, T_eng, dT)
+    return ca.Function("event_plant", [x, u, w, p], [xdot, y, energy],
+                       ["x", "u_cmd", "w", "p"], ["xdot", "y", "energy"])
+
+
+@cache
+def event_plant_parts(cylinders: int = 4) -> tuple[ca.Function, ca.Function]:
+    """The event plant split at the engine torque, for derivatives through it.
+
+    Returns
+    -------
+    engine : casadi.Function
+        ``(theta_e, w_e, fired, p) -> (T_eng, dT)``: the engine's torque on the crank and its
+        ripple as applied (``ripple_scale`` times the model's, N m), the plant's only
+        dependence on the crank angle and its only nonlinear one on the crank speed.
+    rest : casadi.Function
+        ``(x, u_cmd, w, p, e[2]) -> (xdot, y, energy)``, :func:`event_plant` with
+        ``e = (T_eng, dT)`` given; ``rest(x, u, w, p, engine(x[0], x[4], w[0], p))`` is
+        ``event_plant()(x, u, w, p)``.
+    """
+    x, u, w, p = _plant_symbols()
+    e = ca.SX.sym("e", 2)
+    xdot, y, energy = _plant_equations(x, u, w, p, e[0], e[1])
+    # the jerk is d a_x/dt along xdot with e held: exact only while a_x does not see e
+    if ca.depends_on(y[0], e):
+        raise RuntimeError("the body acceleration depends on the engine torque directly")
+    rest = ca.Function("event_plant_rest", [x, u, w, p, e], [xdot, y, energy],
+                       ["x", "u_cmd", "w", "p", "e"], ["xdot", "y", "energy"])
+    return _engine_terms(cylinders), rest
+
+
+def _plant_symbols() -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    return (ca.SX.sym("x", len(PLANT_STATES)), ca.SX.sym("u_cmd", len(PLANT_INPUTS)),
+            ca.SX.sym("w", len(PLANT_EXOGENOUS)), ca.SX.sym("p", len(PLANT_PARAMS)))
+
+
+@cache
+def _engine_terms(cylinders: int) -> ca.Function:
+    theta, omega, fired = ca.SX.sym("theta"), ca.SX.sym("omega"), ca.SX.sym("fired")
+    p = ca.SX.sym("p", len(PLANT_PARAMS))
+    nc = len(CHAIN_PARAMS)
+    pe = p[nc:nc + len(ENGINE_PARAMS)]
+    scale = p[nc + len(ENGINE_PARAMS) + 2]
+    _, T_steady, dT = engine_torque(cylinders)(theta, omega, pe, fired)[:3]
+    return ca.Function("engine_terms", [theta, omega, fired, p],
+                       [T_steady + scale * dT, scale * dT],
+                       ["theta_e", "w_e", "fired", "p"], ["T_eng", "dT"])
+
+
+def _plant_equations(x: ca.SX, u: ca.SX, w: ca.SX, p: ca.SX, T_eng: ca.SX, dT: ca.SX
+                     ) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """The plant given the engine torque ``T_eng`` and its applied ripple ``dT`` (N m)."""
     nc = len(CHAIN_PARAMS)
     ne = len(ENGINE_PARAMS)
-    x = ca.SX.sym("x", len(PLANT_STATES))
-    u = ca.SX.sym("u_cmd", len(PLANT_INPUTS))
-    w = ca.SX.sym("w", len(PLANT_EXOGENOUS))
-    p = ca.SX.sym("p", len(PLANT_PARAMS))
     pc = p[:nc]
-    pe = p[nc:nc + ne]
-    tau1, tau2, scale = p[nc + ne], p[nc + ne + 1], p[nc + ne + 2]
+    tau1, tau2 = p[nc + ne], p[nc + ne + 1]
     xc = x[:len(CHAIN_STATES)]
     T1, T2 = x[len(CHAIN_STATES)], x[len(CHAIN_STATES) + 1]
-    fired, T_road = w[0], w[1]
-    theta_e, w_e = xc[0], xc[4]
-    _, T_steady, dT = engine_torque(cylinders)(theta_e, w_e, pe, fired)[:3]
-    T_eng = T_steady + scale * dT
-    chain = chain_model()
-    xdot_c, yc, energy = chain(xc, ca.vertcat(T1, T2, T_eng, T_road), pc)
+    T_road = w[1]
+    theta_e = xc[0]
+    xdot_c, yc, energy = chain_model()(xc, ca.vertcat(T1, T2, T_eng, T_road), pc)
     xdot = ca.vertcat(xdot_c, (u[0] - T1) / tau1, (u[1] - T2) / tau2)
     a_x = yc[0]
     jerk = ca.jtimes(a_x, x, xdot)
     w_mg1, w_mg2 = yc[2], yc[3]
     y = ca.vertcat(a_x, jerk, yc[1], w_mg1, w_mg2, yc[4], yc[5], xc[8], theta_e, xc[5], xc[6],
-                   T_eng, T_steady, scale * dT, T1, T2, T1 * w_mg1, T2 * w_mg2)
+                   T_eng, T_eng - dT, dT, T1, T2, T1 * w_mg1, T2 * w_mg2)
     assert y.shape[0] == len(PLANT_OUTPUTS)
-    return ca.Function("event_plant", [x, u, w, p], [xdot, y, energy],
-                       ["x", "u_cmd", "w", "p"], ["xdot", "y", "energy"])
+    return xdot, y, energy

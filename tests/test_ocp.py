@@ -304,6 +304,48 @@ def test_ripple_robust_weight_is_read_from_the_file(tmp_path):
         load_problem(bad)
 
 
+def _crank_measure(sol, path, setup):
+    """int (|G(j w_fire)| d(dT)/d theta)^2 dt of a plan (rectangle rule), the slope of the
+    model ripple by central differences of the engine's torque."""
+    from hevopt.models.engine import engine_param_vector, engine_torque
+
+    e = setup.vehicle.engine
+    f = engine_torque(e.cylinders)
+    th, w, fired = sol.outputs["theta_e"], sol.outputs["w_e"], sol.outputs["fired"]
+    d = 1e-5
+    dT = [np.array(f.map(th.size)(th + s, w, engine_param_vector(e), fired)[2]).ravel()
+          for s in (d, -d)]
+    a = path.gain(path.orders * w) * (dT[0] - dT[1]) / (2 * d)
+    return float(np.sum(a**2 * np.diff(sol.t_s)))
+
+
+def test_crank_robust_term_lowers_the_plans_crank_error_exposure(small_start):
+    """The plan's exposure to a crank-angle error of the compensation, and so the peak |a_x|
+    of ``ocp_feedback`` with a 5 degree error, fall with the crank-robustness term."""
+    problem, setup, _, sol = small_start
+    spec = problem.spec
+    path = ripple_path(setup, 150.0)
+    robust = replace(spec.ocp, weights=replace(spec.ocp.weights,
+                                               crank_robust=math.radians(5.0) ** 2),
+                     feedback_gain=150.0)
+    rs = solve_event_ocp(robust, setup, spec.transcription)
+    assert rs.stats["ripple_path"]["feedback_gain"] == 150.0
+    assert _crank_measure(rs, path, setup) < 0.7 * _crank_measure(sol, path, setup)
+    err = PlantPerturbation("crank+5deg", crank_error_rad=math.radians(5.0))
+    peaks = [run_event(setup, ocp_feedback_strategy(s, setup, 150.0), err).metrics
+             .peak_abs_accel for s in (sol, rs)]
+    assert peaks[1] < peaks[0]
+
+
+def test_crank_robust_weight_is_read_from_the_file(tmp_path):
+    p = _write(tmp_path, extra_ocp="[ocp.weights]\ncrank_robust = 0.0076")
+    w = load_problem(p).spec.ocp.weights
+    assert w.crank_robust == 0.0076 and w.robust
+    bad = _write(tmp_path, "bad.toml", extra_ocp="[ocp.weights]\ncrank_robust = -0.1")
+    with pytest.raises(Exception, match="crank_robust"):
+        load_problem(bad)
+
+
 def test_a_solution_warm_starts_another_cranking_time_phase_by_phase(small_start):
     problem, setup, nlp, sol = small_start
     spec = problem.spec

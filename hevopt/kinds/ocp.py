@@ -102,10 +102,10 @@ class OCPProblemSpec:
     pareto_crank_times_s: tuple[float, ...] = ()
 
     def planned_ocp(self) -> TorqueOCP:
-        """The OCP as it is planned: with a ripple-robustness term and ``ocp_feedback``
-        among the strategies, its ripple path in closed loop with that strategy's ``f``."""
+        """The OCP as it is planned: with a robustness term and ``ocp_feedback`` among the
+        strategies, its ripple path in closed loop with that strategy's ``f``."""
         ocp = self.ocp
-        if ocp.weights.ripple_robust > 0 and ocp.feedback_gain is None and \
+        if ocp.weights.robust and ocp.feedback_gain is None and \
                 "ocp_feedback" in self.strategies:
             ocp = replace(ocp, feedback_gain=self.strategy_options["ocp_feedback"].resolve())
         return ocp
