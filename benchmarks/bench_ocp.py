@@ -86,7 +86,6 @@ def timed_solves(ocp: TorqueOCP, setup, tr: Transcription, repeats: int, *,
     per_call = {k[len("t_wall_"):]: st[k] / st["n_call_" + k[len("t_wall_"):]]
                 for k in st if k.startswith("t_wall_nlp") and st.get("n_call_" + k[7:])}
     return {"N": nlp.N, "solver": tr.solver, "build_time_s": build, "lifted": lifted,
-            "stage_instructions": _instructions(ocp, setup, tr, lifted),
             "eval_time_per_call_s": per_call,
             "jit": nlp._stage_nlp.jit_info, "blas_threads": nlp.blas_threads,
             "solve_times_s": times,
@@ -235,6 +234,7 @@ def main() -> None:
     direct = timed_solves(ocp, setup, tr, args.repeats, lifted=False)
     out["ipopt_direct_derivatives"] = direct
     for name, r in (("lifted", out["ipopt"]), ("direct", direct)):
+        r["stage_instructions"] = _instructions(ocp, setup, tr, r["lifted"])
         ins, pc = r["stage_instructions"], r["eval_time_per_call_s"]
         print(f"    {name}: instructions per interval jac {ins['f_jac']}, hess {ins['f_hess']}; "
               f"per NLP call jac_g {1e3 * pc.get('nlp_jac_g', math.nan):.2f} ms, hess_l "

@@ -27,7 +27,7 @@ from collections.abc import Sequence
 
 import casadi as ca
 
-__all__ = ["Lifting", "LiftedDerivatives", "lifted_derivatives"]
+__all__ = ["LiftedDerivatives", "Lifting"]
 
 
 class Lifting:
@@ -90,12 +90,9 @@ class LiftedDerivatives:
         self.Pz = ca.vertcat(*rows) if K else ca.SX(0, nz)
         self.At = [self.Az[i] + ca.mtimes(self.AP[i], self.Pz) for i in range(K)]
 
-    def _values(self, exprs: Sequence[ca.SX], extra_syms: Sequence[ca.SX] = (),
-                extra_vals: Sequence[ca.SX] = ()) -> list[ca.SX]:
-        """Substitute the held symbols: first ``extra``, then ``D_i``, then the lifted ``P``."""
+    def _values(self, exprs: Sequence[ca.SX]) -> list[ca.SX]:
+        """Substitute the held symbols: first ``D_i``, then the lifted ``P``."""
         out = list(exprs)
-        if extra_syms:
-            out = ca.substitute(out, list(extra_syms), list(extra_vals))
         D = [ca.densify(self.lift.jac(a)) for a in self.lift.args]
         if self.Dsym:
             out = ca.substitute(out, self.Dsym, D)
@@ -148,7 +145,3 @@ class LiftedDerivatives:
         H, g = self._values([H, g])
         return g, H
 
-
-def lifted_derivatives(z: ca.SX, lift: Lifting) -> LiftedDerivatives:
-    """The chain-rule derivatives of expressions built with ``lift`` (see the module)."""
-    return LiftedDerivatives(z, lift)

@@ -697,8 +697,6 @@ def _plant_data(setup: EventSetup, ocp: TorqueOCP | None = None) -> _Plant:
     xs = ca.SX.sym("x", len(PLANT_STATES))
     us = ca.SX.sym("u", 2)
     ws = ca.SX.sym("w", 2)
-    xdot, y, _ = event_plant(v.engine.cylinders)(xs, us, ws, setup.p)
-    f = ca.Function("plant_num", [xs, us, ws], [xdot, y])
     eng_f, rest_f = event_plant_parts(v.engine.cylinders)
     a = ca.SX.sym("a", 3)
     e = ca.vertcat(*eng_f(a[0], a[1], a[2], setup.p))
@@ -708,6 +706,8 @@ def _plant_data(setup: EventSetup, ocp: TorqueOCP | None = None) -> _Plant:
     engine = ca.Function("engine_num", [a], [e])
     es = ca.SX.sym("e", 2)
     rest = ca.Function("plant_rest_num", [xs, us, ws, es], rest_f(xs, us, ws, setup.p, es)[:2])
+    f = ca.Function("plant_num", [xs, us, ws],
+                    rest(xs, us, ws, engine(ca.vertcat(xs[0], xs[4], ws[0]))[:2]))
     # OCP coordinates: motor speeds instead of carrier and ring speeds (Eq. 14)
     G = np.array([[1 - g.i01, g.i01], [1 - g.i02, g.i02]])
     to_plant = np.eye(11)
