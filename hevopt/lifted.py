@@ -105,10 +105,15 @@ class LiftedDerivatives:
 
     def jacobian(self, e: ca.SX) -> ca.SX:
         """Total ``de/dz``."""
+        return self.value_jacobian(e)[1]
+
+    def value_jacobian(self, e: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """``e(z, P(z))`` and its total ``de/dz``, sharing the calls of ``phi``."""
         J = ca.jacobian(e, self.z)
         if self.P.numel():
             J = J + ca.mtimes(ca.jacobian(e, self.P), self.Pz)
-        return self._values([J])[0]
+        v, J = self._values([e, J])
+        return v, J
 
     def gradient_hessian(self, L: ca.SX) -> tuple[ca.SX, ca.SX]:
         """Total gradient and Hessian of the scalar ``L(z, P)`` with respect to ``z``."""

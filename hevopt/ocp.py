@@ -23,7 +23,8 @@ stop), the crank (rest to idle) or run-down (idle to rest) over ``[0, T_c]``, an
 up to ``duration`` (ignition and idle, or rest). ``T_c`` is given or a decision variable within
 bounds (the middle and last phases are then time-scaled); a free ``T_c`` is afterwards rounded
 to the controller's grid and the OCP solved again there ("polish") so that the torques replay
-exactly at the controller's samples.
+exactly at the controller's samples; the polish starts from the free-time solution and its
+multipliers moved to that grid (IPOPT's warm start), so it refines that optimum.
 
 Constraints (at every interval's start; ``h`` the interval)
     * each motor's torque envelope: ``|u| <= T_max`` (bounds) and ``|u w| <= P_max (1 - margin)``;
@@ -63,7 +64,9 @@ the Lagrangian are assembled from the stage blocks and handed to the solver thro
 cache, so neither IPOPT nor fatrop differentiates the whole NLP. The stage derivatives go
 through the engine torque (the plant's only crank-angle dependence, called at every RK4 stage)
 by the chain rule with its own derivatives, taken once per call (:mod:`hevopt.lifted`): half
-the instructions of CasADi's Hessian straight through it. The plant's parameters are
+the instructions of CasADi's Hessian straight through it. The stage Jacobian's function also
+returns the stage constraints and the gradient's the stage cost, so IPOPT's calls for a
+derivative with its function's value cost one stage evaluation, not two. The plant's parameters are
 numeric constants in the stage functions (folded at build time); the cruise load, limits,
 weights, ignition schedule and time grid are NLP parameters, so a sweep over the cranking time
 or a limit re-solves without rebuilding.
@@ -157,6 +160,13 @@ def _threads() -> int:
     except (KeyError, ValueError):
         return min(os.cpu_count() or 1, 4)
 
+
+_WARM_START: dict[str, Any] = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-4,
+                               "warm_start_mult_bound_push": 1e-4, "mu_init": 1e-4}
+"""IPOPT's options for a start from a solution and its multipliers (the polish). Measured on
+crank-ocp.toml and the tests' small start: 1e-4 for the pushes and the first barrier
+parameter took 2 and 4 iterations; 1e-6 took 8 and 9; 1e-8 took 2 and 77 (the small start then
+left for another local optimum, as a start from the point alone does, 90 and 73)."""
 
 _PAR = ("thread", _threads())
 """How the stage functions are mapped over the intervals (CasADi ``map`` with threads)."""
@@ -346,16 +356,15 @@ class _StageNLP:
             lift = Lifting(phi)
             xn_l, c_l, l_l, r_l = stage(z, pg, q, lift)
             d = LiftedDerivatives(z, lift)
-            gk_l = ca.vertcat(-xn_l, c_l)
-            J = d.jacobian(gk_l)
+            gk_val, J = d.value_jacobian(ca.vertcat(-xn_l, c_l))
             if hessian == "exact":
-                grad_lag, H = d.gradient_hessian(lam_f * l_l + ca.dot(lam, gk_l))
+                grad_lag, H = d.gradient_hessian(lam_f * l_l + ca.dot(lam, ca.vertcat(-xn_l, c_l)))
             else:
                 Jr = d.jacobian(r_l)
                 H = lam_f * ca.mtimes(Jr.T, Jr)
                 grad_lag = lam_f * grad_l + ca.mtimes(J.T, lam)
         else:
-            J = ca.jacobian(gk, z)
+            gk_val, J = gk, ca.jacobian(gk, z)
             grad_lag = ca.gradient(lag, z)
             if hessian == "exact":
                 H = ca.hessian(lag, z)[0]
@@ -371,7 +380,9 @@ class _StageNLP:
         self.JN_sp, self.HN_sp, self.HNu_sp = JN.sparsity(), HN.sparsity(), HNu.sparsity()
         self.f_eval = ca.Function("stage_eval", [z, pg, q], [xn, c, l])
         self.f_grad = ca.Function("stage_grad", [z, pg, q], [l, grad_l])
-        self.f_jac = ca.Function("stage_jac", [z, pg, q], [J.nz[:]])
+        # the Jacobian's function returns the constraint values too (IPOPT asks for both at
+        # once) and the gradient's the objective: one stage evaluation less per call each
+        self.f_jac = ca.Function("stage_jac", [z, pg, q], [gk_val, J.nz[:]])
         self.f_hess = ca.Function("stage_hess", [z, pg, q, lam_f, lam],
                                   [H.nz[:], Hu.nz[:], grad_lag])
         self.t_eval = ca.Function("term_eval", [xN, pg], [cN, lN])
@@ -426,8 +437,9 @@ class _StageNLP:
 
         f, g = fg(self.f_eval)  # the oracle (differentiable: CasADi derives nlp_grad from it)
         f_fast, g_fast = fg(self.f_eval_fast) if self.f_eval_fast is not self.f_eval else (f, g)
-        _, gl = self.f_grad.map(N, *_PAR)(Z, pg, Q)
-        _, glN = self.t_grad(XN, pg)
+        lg, gl = self.f_grad.map(N, *_PAR)(Z, pg, Q)
+        lgN, glN = self.t_grad(XN, pg)
+        f_of_grad = ca.sum2(lg) + lgN
         grad_f = ca.vertcat(ca.vec(gl), glN)
         # constraint Jacobian: stage blocks, +I on the next state, terminal block
         Jr, Jc = (np.array(a, dtype=np.int64) for a in self.J_sp.get_triplet())
@@ -442,9 +454,11 @@ class _StageNLP:
         if sp.nnz() != rows.size:
             raise RuntimeError("overlapping Jacobian entries")
         perm = np.lexsort((rows, cols))
-        jv = ca.vertcat(ca.vec(self.f_jac.map(N, *_PAR)(Z, pg, Q)), ca.DM.ones(N * nx),
-                        self.t_jac(XN, pg))
+        gkv, jk = self.f_jac.map(N, *_PAR)(Z, pg, Q)
+        jv = ca.vertcat(ca.vec(jk), ca.DM.ones(N * nx), self.t_jac(XN, pg))
         jac_g = ca.MX(sp, jv[perm.tolist()])
+        gkv = gkv + ca.vertcat(Xnext, ca.MX.zeros(nc, N))
+        g_of_jac = ca.vertcat(ca.vec(gkv), self.t_eval(XN, pg)[0])
         lam_f = ca.MX.sym("lam_f")
         lam_g = ca.MX.sym("lam_g", self.n_con)
         Lk = ca.reshape(lam_g[: N * nrk], nrk, N)
@@ -465,8 +479,8 @@ class _StageNLP:
             o["cache"] = {
                 "nlp_f": ca.Function("nlp_f", [V, P], [f_fast]),
                 "nlp_g": ca.Function("nlp_g", [V, P], [g_fast]),
-                "nlp_grad_f": ca.Function("nlp_grad_f", [V, P], [f_fast, grad_f]),
-                "nlp_jac_g": ca.Function("nlp_jac_g", [V, P], [g_fast, jac_g]),
+                "nlp_grad_f": ca.Function("nlp_grad_f", [V, P], [f_of_grad, grad_f]),
+                "nlp_jac_g": ca.Function("nlp_jac_g", [V, P], [g_of_jac, jac_g]),
                 "nlp_hess_l": ca.Function("nlp_hess_l", [V, P, lam_f, lam_g], [hess]),
             }
         elif solver == "fatrop":
@@ -475,7 +489,7 @@ class _StageNLP:
                 "nlp_f": ca.Function("nlp_f", [V, P], [f_fast]),
                 "nlp_g": ca.Function("nlp_g", [V, P], [g_fast]),
                 "nlp_grad_f": ca.Function("nlp_grad_f", [V, P], [grad_f]),
-                "nlp_jac_g": ca.Function("nlp_jac_g", [V, P], [g_fast, jac_g]),
+                "nlp_jac_g": ca.Function("nlp_jac_g", [V, P], [g_of_jac, jac_g]),
                 "nlp_hess_l": ca.Function("nlp_hess_l", [V, P, lam_f, lam_g],
                                           [grad_lag, hess]),
             }
@@ -853,6 +867,7 @@ class EventNLP:
         self.g_fun = self._stage_nlp.constraint_function
         self.build_time_s = time.perf_counter() - t0
         self._progress_solver: ca.Function | None = None
+        self._warm_solvers: dict[bool, ca.Function] = {}
 
     # -- stage functions ----------------------------------------------------------------------
     def _unpack(self, z: ca.SX, pg: ca.SX, q: ca.SX
@@ -1123,11 +1138,40 @@ class EventNLP:
         return np.asarray(X)[..., :11] @ self.plant.to_plant.T
 
     # -- solving -------------------------------------------------------------------------------
+    def interpolate_multipliers(self, raw: Mapping[str, Any], t_from: np.ndarray,
+                                t_to: np.ndarray) -> dict[str, np.ndarray]:
+        """A solution's multipliers moved to another grid of the same N (linear in time)."""
+        N, nz, nx = self.N, self.nx + self.nv, self.nx
+        nrk = nx + self._stage_nlp.nc
+        lg = np.asarray(raw["lam_g"])
+        lx = np.asarray(raw["lam_x"])
+        G = _interp_rows(t_to[:-1], t_from[:-1], lg[: N * nrk].reshape(N, nrk))
+        Xz = _interp_rows(t_to[:-1], t_from[:-1], lx[: N * nz].reshape(N, nz))
+        return {"lam_g": np.concatenate([G.ravel(), lg[N * nrk:]]),
+                "lam_x": np.concatenate([Xz.ravel(), lx[N * nz:]])}
+
+    def warm_solver(self, progress: bool = False) -> ca.Function:
+        """The IPOPT solver for a start from a solution and its multipliers."""
+        if progress not in self._warm_solvers:
+            opts = self._solver_options(progress=progress)
+            opts["ipopt"].update(_WARM_START)
+            if progress:
+                self.progress_solver()  # makes the progress callback
+                opts["iteration_callback"] = self._callback
+            self._warm_solvers[progress] = self._stage_nlp.nlp("ipopt", opts)
+        return self._warm_solvers[progress]
+
     def solve(self, v0: np.ndarray, bounds: Mapping[str, np.ndarray], grid: Mapping[str, Any],
               pg: np.ndarray, *, progress: bool = False, lam: Mapping[str, np.ndarray] | None
-              = None) -> dict[str, Any]:
-        """Solve once; returns the raw solution, the solver's status and statistics."""
+              = None, warm: bool = False) -> dict[str, Any]:
+        """Solve once; returns the raw solution, the solver's status and statistics.
+
+        ``lam`` (``lam_x``, ``lam_g``) are initial multipliers; with ``warm`` IPOPT starts
+        from ``v0`` and them as they are (:meth:`warm_solver`).
+        """
         solver = self.progress_solver() if progress else self.solver
+        if warm and lam is not None and self.tr.solver == "ipopt":
+            solver = self.warm_solver(progress)
         p = np.concatenate([pg, grid["Q"].T.ravel()])
         args: dict[str, Any] = dict(x0=v0, p=p, **bounds)
         if lam is not None:
@@ -1491,7 +1535,11 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
         x0o[13] = T_c
         th = theta_target(X2, grid2["n_pre"] + grid2["n_a"])
         b2 = nlp.bounds(grid2, (T_c, T_c), x0o, u0, th, lim)
-        raw = nlp.solve(v2, b2, grid2, pg, progress=progress)
+        # from the free-time solution and its multipliers, moved to the controller grid: the
+        # polish refines that optimum in a few iterations (from the point alone IPOPT took
+        # 90 on crank-ocp.toml, and ended in another local optimum)
+        lam2 = nlp.interpolate_multipliers(raw, nlp.node_times(grid, T_free), t2)
+        raw = nlp.solve(v2, b2, grid2, pg, progress=progress, lam=lam2, warm=True)
         stats["polish"] = {"status": raw["status"], "iterations": raw["iterations"],
                            "solve_time_s": raw["solve_time_s"], "objective": raw["f"]}
         if raw["status"] not in _OK:

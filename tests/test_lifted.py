@@ -92,6 +92,43 @@ def test_stage_derivatives_of_the_torque_ocp_match_direct_ones(robust):
         np.testing.assert_allclose(Hl, Hd, rtol=1e-9, atol=1e-9 * np.abs(Hd).max())
         np.testing.assert_allclose(np.array(hl[2]), np.array(hd[2]), rtol=1e-9,
                                    atol=1e-9 * np.abs(np.array(hd[2])).max())
-        Jd = np.array(ca.DM(direct.J_sp, direct.f_jac(z, pg, q)))
-        Jl = np.array(ca.DM(lifted.J_sp, lifted.f_jac(z, pg, q)))
+        (gd, jd), (gl, jl) = direct.f_jac(z, pg, q), lifted.f_jac(z, pg, q)
+        Jd = np.array(ca.DM(direct.J_sp, jd))
+        Jl = np.array(ca.DM(lifted.J_sp, jl))
         np.testing.assert_allclose(Jl, Jd, rtol=1e-10, atol=1e-10 * np.abs(Jd).max())
+        # the Jacobian's function also returns the stage constraints [-x_next, c], and the
+        # gradient's the stage cost: both as the evaluation function gives them
+        xn, c, l = lifted.f_eval(z, pg, q)
+        ref = np.concatenate([-np.array(xn).ravel(), np.array(c).ravel()])
+        for g in (gd, gl):
+            np.testing.assert_allclose(np.array(g).ravel(), ref, rtol=1e-12,
+                                       atol=1e-12 * np.abs(ref).max())
+        np.testing.assert_allclose(float(lifted.f_grad(z, pg, q)[0]), float(l), rtol=1e-12)
+
+
+def test_nlp_functions_share_stage_evaluations_consistently():
+    """IPOPT's fused calls (objective with its gradient, constraints with their Jacobian)
+    return the same objective and constraints as the plain calls, at a random point."""
+    problem = load_problem(PROBLEMS / "crank-ocp.toml")
+    spec = problem.spec
+    setup = event_setup(spec.event, problem.vehicle)
+    nlp = build_event_nlp(spec.planned_ocp(), setup,
+                          replace(spec.transcription, N=40, jit=False))
+    grid = nlp.grid(0.5, False)
+    P = np.concatenate([np.asarray(nlp.global_params()).ravel(), grid["Q"].T.ravel()])
+    rng = np.random.default_rng(5)
+    V = 0.3 * rng.normal(size=nlp.solver.size1_in(0))
+    S = nlp.solver
+    f = float(S.get_function("nlp_f")(V, P))
+    g = np.array(S.get_function("nlp_g")(V, P)).ravel()
+    f2, grad = S.get_function("nlp_grad_f")(V, P)
+    g2, jac = S.get_function("nlp_jac_g")(V, P)
+    assert float(f2) == pytest.approx(f, rel=1e-12)
+    np.testing.assert_allclose(np.array(g2).ravel(), g, rtol=1e-12, atol=1e-12 * np.abs(g).max())
+    # and the gradient/Jacobian are those of the plain calls (directional finite difference)
+    d = rng.normal(size=V.size) * 1e-6
+    fd = float(S.get_function("nlp_f")(V + d, P)) - f
+    assert float(ca.dot(grad, d)) == pytest.approx(fd, rel=1e-3, abs=1e-12)
+    gd = np.array(S.get_function("nlp_g")(V + d, P)).ravel() - g
+    np.testing.assert_allclose(np.array(ca.mtimes(jac, d)).ravel(), gd, rtol=1e-3,
+                               atol=1e-3 * np.abs(gd).max())

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -263,6 +264,19 @@ def test_collocation_and_free_time(small_start):
     assert fs.stats["polish"]["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
+
+def test_polish_refines_the_free_time_solution_from_its_multipliers(small_start):
+    """The polish (cranking time rounded to the controller grid) starts from the free-time
+    solution and its multipliers: a few iterations, about the same objective."""
+    problem, setup, nlp, _ = small_start
+    fs = solve_event_ocp(problem.spec.ocp, setup, problem.spec.transcription, nlp=nlp,
+                         crank_time_s=(0.15, 0.25))
+    first, polish = fs.stats["first_solve"], fs.stats["polish"]
+    assert polish["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert polish["iterations"] <= 10 < first["iterations"]
+    assert polish["objective"] == pytest.approx(first["objective"], rel=0.05)
+    assert fs.crank_time_s == pytest.approx(fs.stats["free_crank_time_s"], abs=0.001)
+
 def test_ripple_path_is_damped_by_the_feedback_and_keeps_its_dc_gain(small_start):
     _, setup, _, _ = small_start
     open_ = ripple_path(setup, None)
@@ -376,3 +390,37 @@ def test_mumps_blas_runs_on_one_thread_unless_the_environment_says_otherwise(sma
     elif lib.exists():
         assert nlp.blas_threads == "1 thread"
         assert ctypes.CDLL(str(lib)).openblas_get_num_threads() == 1
+
+
+def _pareto_rows(result):
+    keys = ("crank_time_s", "status", "objective", "iterations", "peak_abs_accel")
+    return [tuple(r.get(k) for k in keys) for r in result.pareto]
+
+
+def test_pareto_sweep_in_a_second_process_gives_the_same_rows(tmp_path, monkeypatch):
+    """The sweep's solves in a child process, here, or re-used from the main solve (a sweep
+    time equal to the given cranking time) give the same rows; a failed child is replaced by
+    solves here."""
+    import hevopt.sweep
+    from hevopt.api import solve
+
+    path = _write(tmp_path, extra_ocp="[pareto]\ncrank_time_s = [0.15, 0.2, 0.25]")
+    problem = load_problem(path)
+    monkeypatch.setenv("HEVOPT_WORKERS", "0")
+    here = solve(problem)
+    assert here.stats["sweep"]["second_process"] == []
+    assert here.stats["sweep"]["same_as_main_solve"] == [0.2]
+    monkeypatch.setenv("HEVOPT_WORKERS", "1")
+    child = solve(problem)
+    sw = child.stats["sweep"]
+    assert sw["second_process"] and sw["second_process_error"] is None
+    assert sorted(sw["second_process"] + sw["here"]) == [0.15, 0.25]
+    assert _pareto_rows(child) == _pareto_rows(here)
+    assert all(r[1] != "no solution" for r in _pareto_rows(here))
+    # the main solve and the sweep point at its cranking time are the same solve
+    row = next(r for r in here.pareto if r["crank_time_s"] == 0.2)
+    assert row["objective"] == here.solution.objective
+    monkeypatch.setattr(hevopt.sweep, "_CHILD", [sys.executable, "-c", "import sys; sys.exit(4)"])
+    failed = solve(problem)
+    assert "exit status 4" in failed.stats["sweep"]["second_process_error"]
+    assert _pareto_rows(failed) == _pareto_rows(here)

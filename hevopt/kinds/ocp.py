@@ -3,8 +3,10 @@
 The OCP of :mod:`hevopt.ocp` is solved on the event plant (nominal vehicle), its torques are
 replayed by the event controller as feedforward (``ocp``) and with the transfer-path feedback
 (``ocp_feedback``), beside the paper's strategies, on the nominal and the perturbed plants;
-a sweep over the cranking time gives the Pareto front of peak |a_x| against cranking time,
-and the optimal torques are re-simulated with CVODES.
+a sweep over the cranking time gives the Pareto front of peak |a_x| against cranking time
+(its solves in a second process beside the main solve, :mod:`hevopt.sweep`; a sweep time equal
+to the given cranking time is the main solve itself), and the optimal torques are re-simulated
+with CVODES.
 
 Tables::
 
@@ -64,8 +66,9 @@ from ..ocp import (
 )
 from ..problem import Problem, ProblemContext
 from ..results import atomic_write, save_figure, write_json
-from ..simulate import EVENTS, EventRun, EventSpec, PlantPerturbation
+from ..simulate import EVENTS, EventRun, EventSetup, EventSpec, PlantPerturbation
 from ..strategies import Strategy, known_strategies, parse_feedback_gain, strategy_kind
+from ..sweep import SweepWorker, solve_points, sweep_workers
 from .event import _event_spec, _fmt, _perturbations, parse_settings
 
 __all__ = ["OCPProblemSpec", "OCPResult", "parse", "solve", "summary", "write_outputs"]
@@ -286,66 +289,133 @@ def solve(problem: Problem, *, progress: bool = False) -> OCPResult:
     if progress:
         print(f"  torque OCP ({spec.ocp.event}): N = {nlp.N}, {spec.transcription.method}, "
               f"{spec.transcription.solver}; NLP built in {nlp.build_time_s:.2f} s", flush=True)
-    sol = solve_event_ocp(spec.ocp, plan, spec.transcription, nlp=nlp, progress=progress)
-    if progress:
-        print(f"  solved: {sol.status}, objective {sol.objective:.6g}, {sol.iterations} "
-              f"iterations, {sol.solve_time_s:.2f} s; cranking time {sol.crank_time_s:.3f} s",
-              flush=True)
-    setup = _eval_setup(plan, sol)
-    runs: dict[str, EventRun] = {}
-    robustness: dict[str, dict[str, EventMetrics]] = {}
-    for name in spec.strategies:
-        strategy = _strategy(name, spec, sol, setup)
-        run = run_event(setup, strategy, NOMINAL)
-        runs[name] = run
-        by = {"nominal": run.metrics}
-        for pert in spec.perturbations:
-            by[pert.label] = run_event(setup, strategy, pert).metrics
-        robustness[name] = by
+    # the sweep's child process starts after the build: it finds the compiled stage
+    # functions in the cache
+    sweep = _start_sweep(spec, plan)
+    try:
+        sol = solve_event_ocp(spec.ocp, plan, spec.transcription, nlp=nlp, progress=progress)
         if progress:
-            print(f"  {name:22s} peak |a_x| {run.metrics.peak_abs_accel:.3f} m/s^2", flush=True)
-    resim = resimulate(sol, nlp)
-    pareto: list[dict[str, Any]] = []
-    for T in spec.pareto_crank_times_s:
-        row: dict[str, Any] = {"crank_time_s": T}
-        try:
-            try:
-                s = solve_event_ocp(spec.ocp, plan, spec.transcription, nlp=nlp,
-                                    crank_time_s=(T, T))
-            except NoSolutionError as first:
-                if first.solver_status and "Infeasible" in first.solver_status:
-                    raise
-                # the compensation strategy's warm start was not good enough: start again
-                # from the optimal solution, its phases stretched to T (starting there first
-                # was measured: no faster overall, and other local optima)
-                s = solve_event_ocp(spec.ocp, plan, spec.transcription, nlp=nlp,
-                                    crank_time_s=(T, T), warm=sol)
-        except NoSolutionError as exc:
-            row.update(status="no solution", message=str(exc),
-                       solver_status=exc.solver_status)
+            print(f"  solved: {sol.status}, objective {sol.objective:.6g}, {sol.iterations} "
+                  f"iterations, {sol.solve_time_s:.2f} s; cranking time {sol.crank_time_s:.3f} s",
+                  flush=True)
+        setup = _eval_setup(plan, sol)
+        runs: dict[str, EventRun] = {}
+        robustness: dict[str, dict[str, EventMetrics]] = {}
+        for name in spec.strategies:
+            strategy = _strategy(name, spec, sol, setup)
+            run = run_event(setup, strategy, NOMINAL)
+            runs[name] = run
+            by = {"nominal": run.metrics}
+            for pert in spec.perturbations:
+                by[pert.label] = run_event(setup, strategy, pert).metrics
+            robustness[name] = by
+            if progress:
+                print(f"  {name:22s} peak |a_x| {run.metrics.peak_abs_accel:.3f} m/s^2", flush=True)
+        resim = resimulate(sol, nlp)
+        solved = _finish_sweep(spec, plan, nlp, sweep, progress)
+        pareto: list[dict[str, Any]] = []
+        for T in spec.pareto_crank_times_s:
+            row: dict[str, Any] = {"crank_time_s": T}
+            s = sol if T in sweep.same else solved[T]
+            if isinstance(s, NoSolutionError) and not (
+                    s.solver_status and "Infeasible" in s.solver_status):
+                # the compensation strategy's warm start was not good enough: start again from
+                # the optimal solution, its phases stretched to T (starting there first was
+                # measured: no faster overall, and other local optima)
+                try:
+                    s = solve_event_ocp(spec.ocp, plan, spec.transcription, nlp=nlp,
+                                        crank_time_s=(T, T), warm=sol)
+                except NoSolutionError as exc:
+                    s = exc
+            if isinstance(s, NoSolutionError):
+                row.update(status="no solution", message=str(s), solver_status=s.solver_status)
+                pareto.append(row)
+                if progress:
+                    print(f"  pareto T = {T:.3f} s: no solution", flush=True)
+                continue
+            st = _eval_setup(plan, s)
+            r = run_event(st, ocp_strategy(s, st), NOMINAL)
+            win = s.t_s[:-1] >= 0
+            row.update(status=s.status, objective=s.objective, iterations=s.iterations,
+                       solve_time_s=s.solve_time_s,
+                       peak_abs_accel=r.metrics.peak_abs_accel,
+                       planned_peak_abs_accel=float(np.max(np.abs(s.outputs["a_x"][win]))),
+                       mg1_peak_power_w=r.metrics.mg1_peak_power_w,
+                       battery_peak_power_w=r.metrics.battery_peak_power_w,
+                       duration_s=r.metrics.duration_s,
+                       binding=[b["constraint"] for b in s.stats.get("binding", [])])
             pareto.append(row)
             if progress:
-                print(f"  pareto T = {T:.3f} s: no solution", flush=True)
-            continue
-        st = _eval_setup(plan, s)
-        r = run_event(st, ocp_strategy(s, st), NOMINAL)
-        win = s.t_s[:-1] >= 0
-        row.update(status=s.status, objective=s.objective, iterations=s.iterations,
-                   solve_time_s=s.solve_time_s,
-                   peak_abs_accel=r.metrics.peak_abs_accel,
-                   planned_peak_abs_accel=float(np.max(np.abs(s.outputs["a_x"][win]))),
-                   mg1_peak_power_w=r.metrics.mg1_peak_power_w,
-                   battery_peak_power_w=r.metrics.battery_peak_power_w,
-                   duration_s=r.metrics.duration_s,
-                   binding=[b["constraint"] for b in s.stats.get("binding", [])])
-        pareto.append(row)
-        if progress:
-            print(f"  pareto T = {T:.3f} s: peak |a_x| {row['peak_abs_accel']:.4f} m/s^2, "
-                  f"MG1 {row['mg1_peak_power_w'] / 1e3:.1f} kW", flush=True)
-    stats = {"wall_time_s": time.perf_counter() - t0}
+                print(f"  pareto T = {T:.3f} s: peak |a_x| {row['peak_abs_accel']:.4f} m/s^2, "
+                      f"MG1 {row['mg1_peak_power_w'] / 1e3:.1f} kW", flush=True)
+    finally:
+        sweep.stop()
+    stats = {"wall_time_s": time.perf_counter() - t0, "sweep": sweep.summary()}
     return OCPResult(problem=problem, status="solved", solution=sol, runs=runs,
                      robustness=robustness, pareto=tuple(pareto), resimulation=resim,
                      setup=setup, stats=stats)
+
+
+
+@dataclass
+class _Sweep:
+    """How the Pareto sweep's solves are shared: ``same`` are the main solve itself (the given
+    cranking time), ``worker`` solves its times in a child process, the rest are solved here
+    after the main solve."""
+
+    same: frozenset[float]
+    local: tuple[float, ...]
+    worker: SweepWorker | None
+
+    def stop(self) -> None:
+        if self.worker is not None:
+            self.worker.stop()
+
+    def summary(self) -> dict[str, Any]:
+        w = self.worker
+        return {"same_as_main_solve": sorted(self.same), "here": list(self.local),
+                "second_process": list(w.times) if w is not None else [],
+                "second_process_error": w.error if w is not None else None}
+
+
+def _start_sweep(spec: OCPProblemSpec, plan: EventSetup) -> _Sweep:
+    lo, hi = spec.ocp.crank_time_s
+    same = frozenset(T for T in spec.pareto_crank_times_s if hi == lo and T == lo)
+    todo = [T for T in spec.pareto_crank_times_s if T not in same]
+    if not todo or sweep_workers() == 0:
+        return _Sweep(same, tuple(todo), None)
+    # the main solve counts as about one and a half sweep solves when the cranking time is
+    # free (crank-ocp.toml: 188 iterations, polish 2, against 113-128 a sweep point), one when
+    # it is given; the child takes about half of the whole, and the sweep's first times
+    own = 1.5 if hi > lo else 1.0
+    k = max(1, min(len(todo), int((len(todo) + own) / 2)))
+    worker = SweepWorker.start(spec.ocp, plan, spec.transcription, todo[:k])
+    return _Sweep(same, tuple(todo[k:]), worker)
+
+
+def _finish_sweep(spec: OCPProblemSpec, plan: EventSetup, nlp: Any, sweep: _Sweep,
+                  progress: bool) -> dict[float, OCPSolution | NoSolutionError]:
+    """The sweep's solutions (or why there is none): this process's share, then the child's."""
+    out: dict[float, OCPSolution | NoSolutionError] = {}
+
+    def take(rows: list[dict[str, Any]]) -> None:
+        for r in rows:
+            out[r["T"]] = r["solution"] if "solution" in r else r["error"]
+
+    take(solve_points(spec.ocp, plan, spec.transcription, sweep.local, nlp=nlp))
+    if sweep.worker is not None:
+        if progress:
+            n = len(sweep.worker.times)
+            print(f"  waiting for {n} sweep solve{'s' if n > 1 else ''} in a second process",
+                  flush=True)
+        rows = sweep.worker.results()
+        if rows is None:  # the child failed: the same solves here
+            if progress:
+                print(f"  the second process failed ({sweep.worker.error}); solving here",
+                      flush=True)
+            rows = solve_points(spec.ocp, plan, spec.transcription, sweep.worker.times, nlp=nlp)
+        take(rows)
+    return out
 
 
 TIMESERIES = ("a_x", "jerk", "w_e", "w_ref", "w_mg1", "w_mg2", "theta_e", "T_shaft", "T_mg1",
