@@ -356,9 +356,10 @@ class _StageNLP:
             lift = Lifting(phi)
             xn_l, c_l, l_l, r_l = stage(z, pg, q, lift)
             d = LiftedDerivatives(z, lift)
-            gk_val, J = d.value_jacobian(ca.vertcat(-xn_l, c_l))
+            gk_l = ca.vertcat(-xn_l, c_l)
+            gk_val, J = d.value_jacobian(gk_l)
             if hessian == "exact":
-                grad_lag, H = d.gradient_hessian(lam_f * l_l + ca.dot(lam, ca.vertcat(-xn_l, c_l)))
+                grad_lag, H = d.gradient_hessian(lam_f * l_l + ca.dot(lam, gk_l))
             else:
                 Jr = d.jacobian(r_l)
                 H = lam_f * ca.mtimes(Jr.T, Jr)
@@ -1163,14 +1164,14 @@ class EventNLP:
 
     def solve(self, v0: np.ndarray, bounds: Mapping[str, np.ndarray], grid: Mapping[str, Any],
               pg: np.ndarray, *, progress: bool = False, lam: Mapping[str, np.ndarray] | None
-              = None, warm: bool = False) -> dict[str, Any]:
+              = None) -> dict[str, Any]:
         """Solve once; returns the raw solution, the solver's status and statistics.
 
-        ``lam`` (``lam_x``, ``lam_g``) are initial multipliers; with ``warm`` IPOPT starts
-        from ``v0`` and them as they are (:meth:`warm_solver`).
+        ``lam`` (``lam_x``, ``lam_g``): initial multipliers, from which (and ``v0``) IPOPT
+        starts as they are (:meth:`warm_solver`).
         """
         solver = self.progress_solver() if progress else self.solver
-        if warm and lam is not None and self.tr.solver == "ipopt":
+        if lam is not None and self.tr.solver == "ipopt":
             solver = self.warm_solver(progress)
         p = np.concatenate([pg, grid["Q"].T.ravel()])
         args: dict[str, Any] = dict(x0=v0, p=p, **bounds)
@@ -1539,7 +1540,7 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
         # polish refines that optimum in a few iterations (from the point alone IPOPT took
         # 90 on crank-ocp.toml, and ended in another local optimum)
         lam2 = nlp.interpolate_multipliers(raw, nlp.node_times(grid, T_free), t2)
-        raw = nlp.solve(v2, b2, grid2, pg, progress=progress, lam=lam2, warm=True)
+        raw = nlp.solve(v2, b2, grid2, pg, progress=progress, lam=lam2)
         stats["polish"] = {"status": raw["status"], "iterations": raw["iterations"],
                            "solve_time_s": raw["solve_time_s"], "objective": raw["f"]}
         if raw["status"] not in _OK:

@@ -120,10 +120,10 @@ class SweepWorker:
 def main(argv: Sequence[str] | None = None) -> int:
     job, out = (argv if argv is not None else sys.argv[1:])
     ocp, setup, tr, times = pickle.loads(Path(job).read_bytes())
-    res = solve_points(ocp, setup, tr, times)
-    tmp = Path(out).with_suffix(".tmp")
-    tmp.write_bytes(pickle.dumps(res))
-    os.replace(tmp, out)
+    from .results import atomic_write  # noqa: PLC0415
+
+    data = pickle.dumps(solve_points(ocp, setup, tr, times))
+    atomic_write(out, lambda p: p.write_bytes(data))
     return 0
 
 
