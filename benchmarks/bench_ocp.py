@@ -85,8 +85,16 @@ def timed_solves(ocp: TorqueOCP, setup, tr: Transcription, repeats: int, *,
     st = nlp.solver.stats()
     per_call = {k[len("t_wall_"):]: st[k] / st["n_call_" + k[len("t_wall_"):]]
                 for k in st if k.startswith("t_wall_nlp") and st.get("n_call_" + k[7:])}
+    # where an iteration's time goes (the last solve): the NLP's function evaluations, and the
+    # rest (KKT factorisations and solves, the solver's own work)
+    n_it = max(int(st.get("iter_count", 0)), 1)
+    evals = sum(st[k] for k in st if k.startswith("t_wall_nlp"))
+    budget = {"evaluations_s": evals / n_it,
+              "rest_s": (times[-1] - evals) / n_it if times else None}
+    if "fatrop" in st:  # fatrop's own split: search directions (its Riccati KKT solves)
+        budget["fatrop_search_direction_s"] = st["fatrop"]["compute_sd_time"] / n_it
     return {"N": nlp.N, "solver": tr.solver, "build_time_s": build, "lifted": lifted,
-            "eval_time_per_call_s": per_call,
+            "eval_time_per_call_s": per_call, "per_iteration_s": budget,
             "jit": nlp._stage_nlp.jit_info, "blas_threads": nlp.blas_threads,
             "solve_times_s": times,
             "median_solve_s": statistics.median(times) if times else None,
@@ -98,6 +106,55 @@ def _instructions(ocp: TorqueOCP, setup, tr: Transcription, lifted: bool) -> dic
     snlp = build_event_nlp(ocp, setup, replace(tr, jit=False), lifted=lifted)._stage_nlp
     return {n: getattr(snlp, n).n_instructions() for n in ("f_eval", "f_grad", "f_jac",
                                                             "f_hess")}
+
+
+def hpipm_step(ocp: TorqueOCP, setup, tr: Transcription, iterations: int = 30) -> dict:
+    """A Riccati-based QP solver's interior-point iteration on the reference's KKT structure,
+    for scale: HPIPM (CasADi's ``conic``) on the QP at the warm start (Gauss-Newton Hessian,
+    exact constraint Jacobian, the NLP's bounds; equal bounds widened by 1e-6, the repeated
+    T_c and u_prev bounds left to the dynamics), a fixed number of its iterations timed."""
+    from hevopt.ocp import OCP_STATES, _interp_rows, _warm_start  # noqa: PLC0415
+
+    nlp = build_event_nlp(ocp, setup, replace(tr, hessian="gauss-newton"))
+    grid = nlp.grid(T_CRANK, False)
+    pg = nlp.global_params()
+    xs, t_sim, u_sim = _warm_start(nlp, T_CRANK)
+    t = nlp.node_times(grid, T_CRANK)
+    U0 = _interp_rows(t[:-1], t_sim[:-1], u_sim)
+    X0 = nlp.to_ocp_state(_interp_rows(t, t_sim, xs), np.vstack([setup.x0[-2:], U0]), T_CRANK)
+    v0 = nlp.pack(X0, U0)
+    x0o = nlp.to_ocp_state(setup.x0, setup.x0[-2:], T_CRANK)
+    b = nlp.bounds(grid, (T_CRANK, T_CRANK), x0o, setup.x0[-2:], None)
+    p = np.concatenate([pg, grid["Q"].T.ravel()])
+    S = nlp.solver
+    _, gf = S.get_function("nlp_grad_f")(v0, p)
+    gv, J = S.get_function("nlp_jac_g")(v0, p)
+    Hu = S.get_function("nlp_hess_l")(v0, p, 1.0, np.zeros(b["lbg"].size))
+    H = Hu + Hu.T - ca.diag(ca.diag(Hu))
+    N, nx, nv, nc = nlp.N, nlp.nx, nlp.nv, nlp._stage_nlp.nc
+    lbx, ubx = b["lbx"] - v0, b["ubx"] - v0
+    for n in ("T_c", "u1_prev", "u2_prev"):
+        idx = np.arange(1, N + 1) * (nx + nv) + OCP_STATES.index(n)
+        lbx[idx], ubx[idx] = -np.inf, np.inf
+    eq = ubx - lbx < 1e-9
+    lbx[eq] -= 1e-6
+    ubx[eq] += 1e-6
+    gv = np.array(gv).ravel()
+    opts = {"N": N, "nx": [nx] * (N + 1), "nu": [nv] * N + [0], "ng": [nc] * N + [0],
+            "error_on_fail": False, "print_problem": False, "print_time": False,
+            "hpipm": {"iter_max": iterations}}
+    t0 = time.perf_counter()
+    qp = ca.conic("qp", "hpipm", {"h": H.sparsity(), "a": J.sparsity()}, opts)
+    setup_s = time.perf_counter() - t0
+    walls = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        qp(h=H, g=gf, a=J, lbx=lbx, ubx=ubx, lba=b["lbg"] - gv, uba=b["ubg"] - gv)
+        walls.append(time.perf_counter() - t0)
+    its = int(qp.stats().get("iter_count", iterations)) or iterations
+    return {"setup_s": setup_s, "iterations": its, "wall_s": statistics.median(walls),
+            "per_iteration_s": statistics.median(walls) / its,
+            "status": str(qp.stats().get("return_status"))}
 
 
 def opti_baseline(ocp: TorqueOCP, setup, tr: Transcription) -> dict:
@@ -229,6 +286,13 @@ def main() -> None:
         print(f"  {solver:6s} ({hess:12s}): build {r['build_time_s']:.2f} s, median solve "
               f"{_f(r['median_solve_s'])} s over {len(r['solve_times_s'])}, iterations "
               f"{r['iterations']}, status {r['status']}", flush=True)
+        b = r["per_iteration_s"]
+        if b["rest_s"] is not None:
+            extra = (f", of which fatrop's search directions "
+                     f"{1e3 * b['fatrop_search_direction_s']:.1f} ms"
+                     if "fatrop_search_direction_s" in b else "")
+            print(f"    per iteration: evaluations {1e3 * b['evaluations_s']:.1f} ms, the rest "
+                  f"(KKT, solver) {1e3 * b['rest_s']:.1f} ms{extra}", flush=True)
     print("  stage derivatives through the engine torque, lifted (hevopt) against CasADi's AD "
           "straight through it (the baseline), IPOPT:")
     direct = timed_solves(ocp, setup, tr, args.repeats, lifted=False)
@@ -247,6 +311,11 @@ def main() -> None:
           f"crank_robust = {o.weights.crank_robust:g}): build {rob['build_time_s']:.2f} s, "
           f"solve {_f(rob['median_solve_s'])} s, iterations "
           f"{rob['iterations']}, status {rob['status']}", flush=True)
+    hp = hpipm_step(ocp, setup, tr)
+    out["hpipm_step"] = hp
+    print(f"  HPIPM (Riccati) on the reference's QP, for scale: {1e3 * hp['per_iteration_s']:.1f} "
+          f"ms an interior-point iteration ({hp['iterations']} iterations in "
+          f"{hp['wall_s']:.3f} s, {hp['status']}; set-up {hp['setup_s']:.1f} s)", flush=True)
     nojit = timed_solves(ocp, setup, replace(tr, jit=False), 1)
     out["ipopt_virtual_machine"] = nojit
     print(f"  ipopt without compiled stage functions: build {nojit['build_time_s']:.2f} s, "

@@ -1,13 +1,15 @@
 """End-to-end time of ``hevopt solve`` on the torque-OCP problems, printed, never asserted.
 
-Run: ``python benchmarks/bench_ocp_cli.py [--problems crank-ocp.toml stop-ocp.toml]``
+Run: ``python benchmarks/bench_ocp_cli.py [--problems crank-ocp.toml stop-ocp.toml
+paper-start-stop.toml]``
 
 What a user waits for: the OCP (free-time solve and polish, or the given-time solve), the
 strategies on the nominal and perturbed plants, the CVODES re-simulation, the Pareto sweep and
-the outputs. Each problem is run twice in the same session: with the sweep's solves in a
-second process beside the main solve (the default on two or more cores), and with
-``HEVOPT_WORKERS=0`` (everything in one process, the baseline). The compiled stage functions
-come from the cache (a first run fills it).
+the outputs; for the comparison (``paper-start-stop.toml``), the start's and the stop's OCPs
+and every strategy on every plant. Each problem is run twice in the same session: with the
+second process (the sweep's solves, or the comparison's second event, beside the main solve;
+the default on two or more cores), and with ``HEVOPT_WORKERS=0`` (everything in one process,
+the baseline). The compiled stage functions come from the cache (a first run fills it).
 """
 
 from __future__ import annotations
@@ -37,6 +39,13 @@ def run(problem: str, workers: str | None) -> dict:
                         "--out", tmp, "--quiet"], check=True, env=env, cwd=ROOT)
         wall = time.perf_counter() - t0
         r = json.loads((Path(tmp) / "result.json").read_text())
+    if r["kind"] == "compare":
+        return {"wall_s": wall, "prepare": r["stats"].get("prepare"),
+                "peaks": {f"{ev}.{st}.{lb}": m["peak_abs_accel"]
+                          for ev, by in r["robustness"].items() for st, bl in by.items()
+                          for lb, m in bl.items()},
+                "targets_met": all(t["met"] for by in r["targets"].values()
+                                   for t in by.values())}
     st = r["ocp"]["stats"]
     return {"wall_s": wall, "objective": r["ocp"]["objective"],
             "first_solve_iterations": st["first_solve"]["iterations"],
@@ -49,7 +58,8 @@ def run(problem: str, workers: str | None) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--problems", nargs="+", default=["crank-ocp.toml", "stop-ocp.toml"])
+    ap.add_argument("--problems", nargs="+",
+                    default=["crank-ocp.toml", "stop-ocp.toml", "paper-start-stop.toml"])
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     out = {}
@@ -57,6 +67,14 @@ def main() -> None:
         run(prob, "0")  # fills the compiled-function cache if it is cold
         two = run(prob, None)
         one = run(prob, "0")
+        if "peaks" in two:
+            same = two["peaks"] == one["peaks"]
+            out[prob] = {"default": two, "one_process": one, "same_results": same}
+            print(f"{prob}: {two['wall_s']:.1f} s with an event's OCP in a second process "
+                  f"({two['prepare']}), {one['wall_s']:.1f} s in one process (baseline, same "
+                  f"run): {one['wall_s'] / two['wall_s']:.2f}x; same results: {same}; targets "
+                  f"met: {two['targets_met']}", flush=True)
+            continue
         same = two["pareto"] == one["pareto"] and two["objective"] == one["objective"]
         out[prob] = {"default": two, "one_process": one, "same_results": same}
         print(f"{prob}: {two['wall_s']:.1f} s with the sweep in a second process "

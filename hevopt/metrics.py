@@ -32,6 +32,7 @@ __all__ = [
     "WD_PARAMETERS",
     "EventMetrics",
     "event_metrics",
+    "ocp_targets",
     "sosfilt",
     "vdv",
     "wd_filter",
@@ -267,3 +268,28 @@ def event_metrics(t_s: np.ndarray, signals: Mapping[str, np.ndarray], *, event: 
         engine_speed_error_rpm=float(np.max(np.abs(
             w_e - np.asarray(signals["w_ref"])[win])) * 60 / (2 * math.pi)),
     )
+
+
+def ocp_targets(robustness: Mapping[str, Mapping[str, EventMetrics]]) -> dict[str, Any]:
+    """Issue 5's targets for ``ocp_feedback`` against ``compensation_feedback`` on one event.
+
+    ``robustness``: metrics by strategy and plant label (``nominal`` among them). On the
+    nominal plant, peak |a_x| at most half of ``compensation_feedback``'s and at most
+    0.15 m/s^2; on every perturbed plant, no worse than ``compensation_feedback`` and at most
+    0.25 m/s^2. Empty when either strategy is missing.
+    """
+    if "ocp_feedback" not in robustness or "compensation_feedback" not in robustness:
+        return {}
+    ref = robustness["compensation_feedback"]
+    out: dict[str, Any] = {}
+    for label, m in robustness["ocp_feedback"].items():
+        pk, rp = m.peak_abs_accel, ref[label].peak_abs_accel
+        if label == "nominal":
+            ok = pk <= 0.5 * rp and pk <= 0.15
+            rule = "<= half of compensation_feedback and <= 0.15 m/s^2"
+        else:
+            ok = pk <= rp and pk <= 0.25
+            rule = "<= compensation_feedback and <= 0.25 m/s^2"
+        out[label] = {"ocp_feedback": pk, "compensation_feedback": rp, "rule": rule,
+                      "met": bool(ok)}
+    return out

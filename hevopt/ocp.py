@@ -83,7 +83,7 @@ import shutil
 import subprocess
 import tempfile
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -1087,6 +1087,14 @@ class EventNLP:
             ubx[k_end, S("w_e")] = 0.0
             if theta_rest is not None:
                 lbx[k_end, S("theta_e")] = ubx[k_end, S("theta_e")] = theta_rest
+        if self.tr.solver == "fatrop":
+            # fatrop makes equal bounds equality rows: T_c fixed at every node would repeat the
+            # dynamics' x_(k+1)[T_c] = x_k[T_c] (a rank-deficient Jacobian, return flag 1 on the
+            # reference), and u_prev's bounds repeat the previous interval's control bounds.
+            # The dynamics carry both from node 0. (IPOPT removes fixed variables; its bounds
+            # stay, its iteration path on the reference depends on them.)
+            for n in ("T_c", "u1_prev", "u2_prev"):
+                lbx[1:, S(n)], ubx[1:, S(n)] = -inf, inf
         lbx[0, :nx] = ubx[0, :nx] = x0
         lbx[0, S("T_c")], ubx[0, S("T_c")] = crank
         if u0 is not None:
@@ -1968,25 +1976,68 @@ class OCPStrategyOptions:
 _SOLVED: dict[Any, OCPSolution] = {}
 
 
-def _strategy_solution(opts: OCPStrategyOptions, setup: EventSetup,
-                       feedback_gain: float | None = None) -> OCPSolution:
+def _strategy_job(opts: OCPStrategyOptions, setup: EventSetup,
+                  feedback_gain: float | None = None
+                  ) -> tuple[Any, TorqueOCP, Transcription]:
+    """The memo key, the OCP and the transcription of a strategy's solve on one event."""
     f = dict(opts.fields)
     if feedback_gain is not None and f.get("weights", OCPWeights()).robust:
         f["feedback_gain"] = feedback_gain
     tr = f.pop("transcription", Transcription())
     key = (setup.spec, setup.vehicle.digest(), repr(sorted((k, repr(v)) for k, v in f.items())),
            tr)
+    ev = setup.spec.event
+    ramp = setup.spec.ramp_time_s
+    ocp = TorqueOCP(event=ev, crank_time_s=f.pop("crank_time_s", (ramp, ramp)),
+                    ignition=f.pop("ignition", "scheduled"), **f)
+    if ocp.crank_time_s[1] > ramp + 1e-12 and ocp.ignition == "scheduled" and ev == "start":
+        raise ProblemError("", "strategy.ocp.crank_time_s", list(ocp.crank_time_s),
+                           f"with scheduled ignition the cranking must end by the event's "
+                           f"ramp time ({ramp:g} s)")
+    return key, ocp, tr
+
+
+def _strategy_solution(opts: OCPStrategyOptions, setup: EventSetup,
+                       feedback_gain: float | None = None) -> OCPSolution:
+    key, ocp, tr = _strategy_job(opts, setup, feedback_gain)
     if key not in _SOLVED:
-        ev = setup.spec.event
-        ramp = setup.spec.ramp_time_s
-        ocp = TorqueOCP(event=ev, crank_time_s=f.pop("crank_time_s", (ramp, ramp)),
-                        ignition=f.pop("ignition", "scheduled"), **f)
-        if ocp.crank_time_s[1] > ramp + 1e-12 and ocp.ignition == "scheduled" and ev == "start":
-            raise ProblemError("", "strategy.ocp.crank_time_s", list(ocp.crank_time_s),
-                               f"with scheduled ignition the cranking must end by the event's "
-                               f"ramp time ({ramp:g} s)")
         _SOLVED[key] = solve_event_ocp(ocp, setup, tr)
     return _SOLVED[key]
+
+
+def _prepare(items: Sequence[tuple[OCPStrategyOptions, EventSetup]]) -> dict[str, Any]:
+    """Solve the OCPs that ``items`` will need (memoised by :func:`_strategy_solution`): on
+    two or more cores about half of them in a second process (:mod:`hevopt.sweep`) while
+    this one solves the rest. A failed solve is left for the strategy's build to report.
+    Returns which events' OCPs were solved where."""
+    from .sweep import SweepWorker, sweep_workers  # noqa: PLC0415
+
+    jobs: dict[Any, tuple[TorqueOCP, EventSetup, Transcription]] = {}
+    for opts, setup in items:
+        f = opts.feedback.resolve() if opts.feedback is not None else None
+        key, ocp, tr = _strategy_job(opts, setup, f)
+        if key not in _SOLVED and ocp.crank_time_s[0] == ocp.crank_time_s[1]:
+            jobs.setdefault(key, (ocp, setup, tr))
+    keys = list(jobs)
+    there = keys[len(keys) - len(keys) // 2:] if len(keys) >= 2 and sweep_workers() else []
+    out: dict[str, Any] = {"second_process": [jobs[k][0].event for k in there],
+                           "second_process_error": None}
+    if not there:
+        return out  # the builds solve them, one after the other
+    worker = SweepWorker.start_tasks([(*jobs[k], (jobs[k][0].crank_time_s[0],)) for k in there])
+    try:
+        for k in keys[: len(keys) - len(there)]:
+            try:
+                _SOLVED[k] = solve_event_ocp(*jobs[k])
+            except NoSolutionError:
+                pass  # the build solves it again and reports it
+        for row in worker.results() or []:
+            if "solution" in row:
+                _SOLVED[there[row["task"]]] = row["solution"]
+        out["second_process_error"] = worker.error
+    finally:
+        worker.stop()
+    return out
 
 
 def _parse_ocp_strategy(t: Table | None, ctx: ProblemContext) -> OCPStrategyOptions:
@@ -2024,10 +2075,10 @@ def _build_ocp_feedback(opts: OCPStrategyOptions, setup: EventSetup) -> Strategy
 
 EVENT_STRATEGIES: dict[str, StrategyKind] = {
     "ocp": StrategyKind("ocp", _parse_ocp_strategy, _build_ocp,
-                        "optimal motor torques (torque OCP) as feedforward"),
+                        "optimal motor torques (torque OCP) as feedforward", _prepare),
     "ocp_feedback": StrategyKind("ocp_feedback", _parse_ocp_feedback_strategy,
                                  _build_ocp_feedback,
-                                 "optimal motor torques + transfer-path feedback"),
+                                 "optimal motor torques + transfer-path feedback", _prepare),
 }
 """The strategies this module provides to :mod:`hevopt.strategies`."""
 

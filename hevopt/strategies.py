@@ -33,7 +33,7 @@ references). The optimal-control strategies ``ocp`` and ``ocp_feedback`` are exp
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -118,12 +118,20 @@ class Strategy:
 
 @dataclass(frozen=True)
 class StrategyKind:
-    """A named strategy: how to parse its options and how to build it for an event."""
+    """A named strategy: how to parse its options and how to build it for an event.
+
+    ``prepare``, if given, is called once with every ``(options, setup)`` a comparison will
+    build, before it builds any (kinds that share one ``prepare`` get one call): the torque-OCP
+    strategies solve their events' OCPs there, side by side. What it returns (statistics) goes
+    into the comparison's ``stats.prepare``.
+    """
 
     name: str
     parse: Callable[[Table | None, ProblemContext], Any]
     build: Callable[[Any, EventSetup], Strategy]
     description: str = ""
+    prepare: (Callable[[Sequence[tuple[Any, EventSetup]]], Mapping[str, Any] | None]
+              | None) = None
 
 
 # ---------------------------------------------------------------------------------------------

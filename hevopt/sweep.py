@@ -1,4 +1,5 @@
-"""Solves of a cranking-time sweep in a second process, beside the main solve.
+"""Torque-OCP solves in a second process, beside the main solve: a cranking-time sweep, or
+the OCPs of other events.
 
 IPOPT's linear algebra (MUMPS) is single-threaded and about two thirds of a torque-OCP solve,
 and MUMPS is not thread-safe (IPOPT serialises its calls), so on a machine with two or more
@@ -6,7 +7,9 @@ cores the Pareto sweep runs in a child Python process (``python -m hevopt.sweep 
 while the main process solves the OCP itself. The child rebuilds the NLP (its compiled stage
 functions come from the cache the main process has just filled), solves each given cranking
 time from the compensation strategy's warm start, as the main process would, and writes the
-solutions (or the reason there is none) to a pickle that the main process reads once.
+solutions (or the reason there is none) to a pickle that the main process reads once. A job
+is a list of tasks, each an OCP, its event setup, its transcription and the cranking times to
+solve it at (a comparison's events: one task each, at its given cranking time).
 
 ``$HEVOPT_WORKERS=0`` keeps everything in one process; the results are the same either way.
 """
@@ -23,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-__all__ = ["SweepWorker", "solve_points", "sweep_workers"]
+__all__ = ["SweepWorker", "Task", "solve_points", "sweep_workers"]
 
 
 def sweep_workers() -> int:
@@ -60,25 +63,41 @@ _CHILD = [sys.executable, "-m", "hevopt.sweep"]
 """The child's command line (before its job and output paths)."""
 
 
+Task = tuple[Any, Any, Any, tuple[float, ...]]
+"""``(ocp, setup, transcription, cranking times)``: what :func:`solve_points` takes."""
+
+
 @dataclass
 class SweepWorker:
-    """A child process solving ``times``; :meth:`results` waits for it.
+    """A child process solving ``tasks``; :meth:`results` waits for it.
 
     ``results`` is ``None`` when the child failed (``error`` says how); the caller then solves
     those times itself.
     """
 
-    times: tuple[float, ...]
+    tasks: tuple[Task, ...]
     _proc: subprocess.Popen[bytes] | None = None
     _dir: tempfile.TemporaryDirectory[str] | None = None
     error: str | None = None
 
+    @property
+    def times(self) -> tuple[float, ...]:
+        """Every task's cranking times, in order."""
+        return tuple(T for task in self.tasks for T in task[3])
+
     @classmethod
     def start(cls, ocp: Any, setup: Any, tr: Any, times: Sequence[float]) -> SweepWorker:
-        w = cls(tuple(float(t) for t in times))
+        """Solve one OCP at ``times`` (a sweep)."""
+        return cls.start_tasks([(ocp, setup, tr, tuple(times))])
+
+    @classmethod
+    def start_tasks(cls, tasks: Sequence[tuple[Any, Any, Any, Sequence[float]]]
+                    ) -> SweepWorker:
+        """Solve each task's OCP at its cranking times; the rows carry the task's index."""
+        w = cls(tuple((o, s, t, tuple(float(T) for T in ts)) for o, s, t, ts in tasks))
         w._dir = tempfile.TemporaryDirectory(prefix="hevopt_sweep_")
         job = Path(w._dir.name) / "job.pkl"
-        job.write_bytes(pickle.dumps((ocp, setup, tr, w.times)))
+        job.write_bytes(pickle.dumps(w.tasks))
         env = dict(os.environ)
         # the child imports the same hevopt as this process, installed or not
         env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
@@ -92,6 +111,7 @@ class SweepWorker:
         return w
 
     def results(self) -> list[dict[str, Any]] | None:
+        """:func:`solve_points`' rows of every task in order, each with its ``"task"`` index."""
         if self._proc is None or self._dir is None:
             return None
         try:
@@ -119,10 +139,12 @@ class SweepWorker:
 
 def main(argv: Sequence[str] | None = None) -> int:
     job, out = (argv if argv is not None else sys.argv[1:])
-    ocp, setup, tr, times = pickle.loads(Path(job).read_bytes())
+    tasks = pickle.loads(Path(job).read_bytes())
     from .results import atomic_write  # noqa: PLC0415
 
-    data = pickle.dumps(solve_points(ocp, setup, tr, times))
+    rows = [dict(r, task=i) for i, (ocp, setup, tr, times) in enumerate(tasks)
+            for r in solve_points(ocp, setup, tr, times)]
+    data = pickle.dumps(rows)
     atomic_write(out, lambda p: p.write_bytes(data))
     return 0
 

@@ -21,6 +21,7 @@ from hevopt.models.gearset import (
     ripple_compensation,
     ripple_split,
 )
+from hevopt.ocp import OCPLimits
 from hevopt.params import TwoMassParams
 from hevopt.plant import event_plant
 from hevopt.problem import load_problem
@@ -176,7 +177,12 @@ def test_events_reach_their_goal(nominal_runs, problem):
     for name, run in nominal_runs["start"].items():
         m = run.metrics
         assert m.duration_s is not None and m.duration_s < problem.spec.events["start"].duration_s
-        assert abs(run.signals["w_e"][-200:].mean() - idle) < 0.03 * idle, name
+        w_end = run.signals["w_e"][-200:]
+        if name.startswith("ocp"):  # the OCP's goal: idle or more, within its band above idle
+            band = OCPLimits().post_speed_band
+            assert w_end.min() > 0.97 * idle and w_end.max() < (1 + band) * idle, name
+        else:  # the speed loop holds idle
+            assert abs(w_end.mean() - idle) < 0.03 * idle, name
         assert m.mg1_energy_j > 0  # MG1 cranks the engine
     for name, run in nominal_runs["stop"].items():
         assert run.metrics.duration_s is not None, name

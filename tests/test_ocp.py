@@ -36,13 +36,7 @@ from hevopt.problem import load_problem
 from hevopt.simulate import NOMINAL, PlantPerturbation, event_setup, run_event
 from hevopt.strategies import Strategy
 
-SMALL = """
-kind = "torque-ocp"
-vehicle = "{vehicle}"
-event = "{event}"
-strategies = ["compensation_feedback", "ocp", "ocp_feedback"]
-
-[cruise]
+SETTINGS = """[cruise]
 speed_kmh = 30.0
 rolling_resistance = 0.010
 drag_area_m2 = 0.60
@@ -56,15 +50,26 @@ speed_loop_damping = 1.0
 
 [simulation]
 substeps = 4
+"""
+"""The small problems' cruise, 2 ms controller and simulation settings."""
 
-[{event}]
-ramp_time_s = 0.2
+EVENT = """ramp_time_s = 0.2
 profile = "cubic"
 pre_time_s = 0.0
 duration_s = 0.3
 fire_ramp_s = 0.03
 rest_crank_deg = 90.0
-{extra_event}
+"""
+"""The small problems' event: a 0.2 s ramp within 0.3 s."""
+
+SMALL = """
+kind = "torque-ocp"
+vehicle = "{vehicle}"
+event = "{event}"
+strategies = ["compensation_feedback", "ocp", "ocp_feedback"]
+""" + SETTINGS + """
+[{event}]
+""" + EVENT + """{extra_event}
 
 [ocp]
 crank_time_s = {crank}
@@ -392,6 +397,39 @@ def test_mumps_blas_runs_on_one_thread_unless_the_environment_says_otherwise(sma
         assert ctypes.CDLL(str(lib)).openblas_get_num_threads() == 1
 
 
+
+def test_fatrop_gets_no_bounds_that_repeat_the_dynamics(small_start):
+    """fatrop turns equal bounds into equality rows; T_c fixed at every node repeated the
+    dynamics' T_c rows (rank-deficient: fatrop stalled on the reference), and u_prev's bounds
+    the previous control's. With them left to the dynamics, fatrop solves."""
+    from hevopt.ocp import OCP_STATES
+
+    problem, setup, _, sol = small_start
+    spec = problem.spec
+    tr = replace(spec.transcription, solver="fatrop")
+    nlp = build_event_nlp(spec.ocp, setup, tr)
+    T = sol.crank_time_s
+    grid = nlp.grid(T, False)
+    x0 = nlp.to_ocp_state(setup.x0, setup.x0[-2:], T)
+    b = nlp.bounds(grid, (T, T), x0, setup.x0[-2:], None)
+    nz = nlp.nx + nlp.nv
+    lo = b["lbx"][nz:].copy()
+    hi = b["ubx"][nz:].copy()
+    lo.resize(nlp.N * nz)
+    hi.resize(nlp.N * nz)
+    lo, hi = lo.reshape(nlp.N, nz), hi.reshape(nlp.N, nz)
+    for n in ("T_c", "u1_prev", "u2_prev"):
+        i = OCP_STATES.index(n)
+        assert np.all(np.isinf(lo[:, i])) and np.all(np.isinf(hi[:, i]))
+    assert not np.any(b["lbx"][nz:] == b["ubx"][nz:])  # nothing fixed after node 0 (a start)
+    # IPOPT keeps them (it removes fixed variables)
+    bi = small_start[2].bounds(grid, (T, T), x0, setup.x0[-2:], None)
+    assert bi["lbx"][nz + OCP_STATES.index("T_c")] == bi["ubx"][nz + OCP_STATES.index("T_c")]
+    fs = solve_event_ocp(spec.ocp, setup, tr, nlp=nlp)
+    assert fs.status == "Solve_Succeeded"
+    rs = resimulate(fs, nlp)
+    assert rs.objective_rel_error < 0.01 and rs.constraint_violation < 1e-3
+
 def _pareto_rows(result):
     keys = ("crank_time_s", "status", "objective", "iterations", "peak_abs_accel")
     return [tuple(r.get(k) for k in keys) for r in result.pareto]
@@ -424,3 +462,76 @@ def test_pareto_sweep_in_a_second_process_gives_the_same_rows(tmp_path, monkeypa
     failed = solve(problem)
     assert "exit status 4" in failed.stats["sweep"]["second_process_error"]
     assert _pareto_rows(failed) == _pareto_rows(here)
+
+
+SMALL_COMPARE = """
+kind = "compare"
+vehicle = "{vehicle}"
+events = ["start", "stop"]
+strategies = ["compensation_feedback", "ocp", "ocp_feedback"]
+""" + SETTINGS + """
+[start]
+""" + EVENT + """fire_delay_s = 0.02
+
+[stop]
+""" + EVENT + """
+[strategy.compensation_feedback]
+gain_f = 150.0
+[strategy.ocp.transcription]
+N = 150
+jit = false
+[strategy.ocp_feedback]
+gain_f = 150.0
+[strategy.ocp_feedback.transcription]
+N = 150
+jit = false
+
+[robustness]
+ripple_scale = [1.2]
+"""
+
+
+def test_a_comparison_solves_its_events_ocps_side_by_side(tmp_path, monkeypatch):
+    """A comparison's torque OCPs (one per event, shared by ocp and ocp_feedback) are solved
+    before the strategies are built, one of them in a second process; the results are those
+    of one process, and a failed child is replaced by solves here."""
+    import hevopt.ocp
+    import hevopt.sweep
+    from hevopt.api import solve
+
+    path = tmp_path / "compare.toml"
+    path.write_text(SMALL_COMPARE.format(
+        vehicle=(PROBLEMS / "reference-vehicle.toml").as_posix()))
+    problem = load_problem(path)
+
+    solve_here = hevopt.ocp.solve_event_ocp
+    calls: list[str] = []
+
+    def counted(ocp, *args, **kwargs):
+        calls.append(ocp.event)
+        return solve_here(ocp, *args, **kwargs)
+
+    monkeypatch.setattr(hevopt.ocp, "solve_event_ocp", counted)
+
+    def run(workers: str):
+        monkeypatch.setattr(hevopt.ocp, "_SOLVED", {})  # no solution memoised by another run
+        monkeypatch.setenv("HEVOPT_WORKERS", workers)
+        calls.clear()
+        r = solve(problem)
+        rows = {(ev, st, lb): m.peak_abs_accel for ev, by in r.robustness.items()
+                for st, by_label in by.items() for lb, m in by_label.items()}
+        return r, rows
+
+    here, rows = run("0")
+    assert here.stats["prepare"]["second_process"] == []
+    assert calls == ["start", "stop"]  # once per event: ocp and ocp_feedback share it
+    child, rows_child = run("1")
+    assert child.stats["prepare"] == {"second_process": ["stop"], "second_process_error": None}
+    assert calls == ["start"]  # the child's solution is used, not solved again
+    assert rows_child == rows
+    assert set(here.targets()) == {"start", "stop"}  # both feedback strategies are there
+    monkeypatch.setattr(hevopt.sweep, "_CHILD", [sys.executable, "-c", "import sys; sys.exit(4)"])
+    failed, rows_failed = run("1")
+    assert "exit status 4" in failed.stats["prepare"]["second_process_error"]
+    assert calls == ["start", "stop"]
+    assert rows_failed == rows

@@ -29,9 +29,15 @@ def test_problem_solves_from_the_cli(path, tmp_path, capsys):
     assert result["status"] in ("solved", "optimal", "feasible", "simulated")
     assert any(p.suffix == ".png" for p in out.iterdir())
     assert path.stem in captured.out or result["problem"]["name"] in captured.out
-    # the torque OCP's targets (issue 5) on the nominal and every perturbed plant
-    for label, target in result.get("targets", {}).items():
+    # the torque OCP's targets (issue 5) on the nominal and every perturbed plant (by event
+    # for a comparison)
+    targets = result.get("targets", {})
+    if result["kind"] == "compare":
+        targets = {f"{ev}.{lb}": t for ev, by in targets.items() for lb, t in by.items()}
+    for label, target in targets.items():
         assert target["met"], (label, target)
+    if path.name == "paper-start-stop.toml":  # the issue: it compares all strategies
+        assert set(result["targets"]) == {"start", "stop"}
 
 
 def test_analysis_result_keys(tmp_path):

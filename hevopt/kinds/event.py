@@ -65,7 +65,7 @@ from typing import Any
 import numpy as np
 
 from ..config import Table
-from ..metrics import METRIC_UNITS, EventMetrics, wd_filter
+from ..metrics import METRIC_UNITS, EventMetrics, ocp_targets, wd_filter
 from ..problem import Problem, ProblemContext
 from ..results import atomic_write, save_figure, write_json
 from ..simulate import EVENTS, PROFILES, EventRun, EventSpec, PlantPerturbation
@@ -284,6 +284,12 @@ class EventResult:
             out[ev] = rows
         return out
 
+    def targets(self) -> dict[str, Any]:
+        """Issue 5's targets for ``ocp_feedback`` by event (:func:`hevopt.metrics.ocp_targets`;
+        events without both strategies are left out)."""
+        out = {ev: ocp_targets(by) for ev, by in self.robustness.items()}
+        return {ev: t for ev, t in out.items() if t}
+
     def to_dict(self) -> dict[str, Any]:
         events = {ev: {name: run.metrics.to_dict() for name, run in by.items()}
                   for ev, by in self.runs.items()}
@@ -298,7 +304,8 @@ class EventResult:
         return {"kind": self.problem.kind, "status": self.status,
                 "problem": self.problem.to_dict(), "metric_units": dict(METRIC_UNITS),
                 "events": events, "paper": dict(self.paper), "comparison": self.comparison(),
-                "robustness": rob, "strategies": strategies, "runs": runs,
+                "robustness": rob, "targets": self.targets(), "strategies": strategies,
+                "runs": runs,
                 "timeseries": {"file": "timeseries.npz", "signals": list(TIMESERIES_SIGNALS),
                                "key": "<event>.<strategy>.<signal>; time in <event>.t_s"},
                 "stats": dict(self.stats)}
@@ -315,13 +322,20 @@ def solve(problem: Problem, *, progress: bool = False) -> EventResult:
     sims = 0
     sim_wall = 0.0
     sim_time = 0.0
-    for ev, es in spec.events.items():
-        setup = event_setup(es, problem.vehicle)
+    setups = {ev: event_setup(es, problem.vehicle) for ev, es in spec.events.items()}
+    kinds = {name: strategy_kind(name, problem.file) for name in spec.strategies}
+    # what the strategies need solved beforehand (the torque OCPs of every event, side by side)
+    prepare: dict[Any, list[tuple[Any, Any]]] = {}
+    for name, kind in kinds.items():
+        if kind.prepare is not None:
+            prepare.setdefault(kind.prepare, []).extend(
+                (spec.strategy_options[name], s) for s in setups.values())
+    prepared = [fn(items) for fn, items in prepare.items()]
+    for ev, setup in setups.items():
         runs[ev] = {}
         robustness[ev] = {}
         for name in spec.strategies:
-            kind = strategy_kind(name, problem.file)
-            strategy = kind.build(spec.strategy_options[name], setup)
+            strategy = kinds[name].build(spec.strategy_options[name], setup)
             run = run_event(setup, strategy, NOMINAL)
             runs[ev][name] = run
             by_label = {"nominal": run.metrics}
@@ -342,6 +356,9 @@ def solve(problem: Problem, *, progress: bool = False) -> EventResult:
     stats = {"wall_time_s": time.perf_counter() - t0, "simulations": sims,
              "simulation_wall_time_s": sim_wall, "simulated_time_s": sim_time,
              "real_time_factor": sim_time / sim_wall if sim_wall > 0 else None}
+    for p in prepared:
+        if p:
+            stats.setdefault("prepare", {}).update(p)
     return EventResult(problem=problem, status="simulated", runs=runs, robustness=robustness,
                        paper=spec.paper, stats=stats)
 
@@ -446,5 +463,10 @@ def summary(result: EventResult) -> str:
                 cells = " ".join(f"{by_label[lb].peak_abs_accel:10.3f}" if lb in by_label
                                  else f"{'-':>10s}" for lb in labels)
                 lines.append(f"  {ev:5s} {name:22s} {cells}")
+    for ev, tg in result.targets().items():
+        met = [lb for lb, v in tg.items() if v["met"]]
+        missed = [lb for lb, v in tg.items() if not v["met"]]
+        lines.append(f"  {ev}: ocp_feedback targets met on: {', '.join(met) or 'none'}"
+                     + (f"; missed on: {', '.join(missed)}" if missed else ""))
     return "\n".join(lines)
 

@@ -50,7 +50,7 @@ import numpy as np
 
 from ..config import Table
 from ..errors import NoSolutionError
-from ..metrics import METRIC_UNITS, EventMetrics
+from ..metrics import METRIC_UNITS, EventMetrics, ocp_targets
 from ..ocp import (
     OCPSolution,
     Resimulation,
@@ -239,24 +239,7 @@ class OCPResult:
 
     def targets(self) -> dict[str, Any]:
         """The issue's targets for ``ocp_feedback`` against ``compensation_feedback``."""
-        if "ocp_feedback" not in self.robustness or "compensation_feedback" not in \
-                self.robustness:
-            return {}
-        ours = self.robustness["ocp_feedback"]
-        ref = self.robustness["compensation_feedback"]
-        out: dict[str, Any] = {}
-        for label, m in ours.items():
-            pk = m.peak_abs_accel
-            rp = ref[label].peak_abs_accel
-            if label == "nominal":
-                ok = pk <= 0.5 * rp and pk <= 0.15
-                rule = "<= half of compensation_feedback and <= 0.15 m/s^2"
-            else:
-                ok = pk <= rp and pk <= 0.25
-                rule = "<= compensation_feedback and <= 0.25 m/s^2"
-            out[label] = {"ocp_feedback": pk, "compensation_feedback": rp, "rule": rule,
-                          "met": bool(ok)}
-        return out
+        return ocp_targets(self.robustness)
 
 
 def _strategy(name: str, spec: OCPProblemSpec, sol: OCPSolution, setup: Any) -> Strategy:
