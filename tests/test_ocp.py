@@ -535,3 +535,28 @@ def test_a_comparison_solves_its_events_ocps_side_by_side(tmp_path, monkeypatch)
     assert "exit status 4" in failed.stats["prepare"]["second_process_error"]
     assert calls == ["start", "stop"]
     assert rows_failed == rows
+
+
+def test_a_sweep_point_below_the_free_time_plan_is_reported(tmp_path, capsys):
+    """With a free cranking time, a sweep point whose objective is below the plan's is named in
+    stats.sweep_below_plan and the summary (the free-time solve found a local optimum), and
+    only then."""
+    path = _write(tmp_path, crank="[0.15, 0.25]",
+                  extra_ocp='ignition = "after-crank"\n'
+                            "[pareto]\ncrank_time_s = [0.12, 0.15, 0.2, 0.25]")
+    assert main(["solve", str(path), "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    r = json.loads((tmp_path / "out" / "result.json").read_text())
+    plan = r["ocp"]["objective"]
+    below = [p for p in r["pareto"] if p.get("objective") is not None
+             and p["crank_time_s"] >= 0.15 and p["objective"] < plan * (1 - 1e-9)]
+    note = r["stats"].get("sweep_below_plan")
+    if below:
+        best = min(below, key=lambda p: p["objective"])
+        assert note == {"crank_time_s": best["crank_time_s"], "objective": best["objective"],
+                        "plan_crank_time_s": r["ocp"]["crank_time_s"], "plan_objective": plan}
+        assert "free-time solve ended in a local optimum" in out
+    else:
+        assert note is None and "local optimum" not in out
+    # 0.12 s is outside the bounds: never the better plan
+    assert note is None or note["crank_time_s"] >= 0.15

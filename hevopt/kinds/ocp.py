@@ -334,10 +334,28 @@ def solve(problem: Problem, *, progress: bool = False) -> OCPResult:
     finally:
         sweep.stop()
     stats = {"wall_time_s": time.perf_counter() - t0, "sweep": sweep.summary()}
+    below = _sweep_below_plan(spec, sol, pareto)
+    if below is not None:
+        stats["sweep_below_plan"] = below
     return OCPResult(problem=problem, status="solved", solution=sol, runs=runs,
                      robustness=robustness, pareto=tuple(pareto), resimulation=resim,
                      setup=setup, stats=stats)
 
+
+
+def _sweep_below_plan(spec: OCPProblemSpec, sol: OCPSolution, pareto: list[dict[str, Any]]
+                      ) -> dict[str, Any] | None:
+    """With a free cranking time, the sweep point (within the bounds) whose objective is below
+    the plan's, if any: the free-time solve then ended in a local optimum (the objective has
+    many), and the user should know a better plan exists."""
+    lo, hi = spec.ocp.crank_time_s
+    rows = [r for r in pareto if r.get("objective") is not None and lo <= r["crank_time_s"] <= hi
+            and r["objective"] < sol.objective * (1 - 1e-9)]
+    if hi <= lo or not rows:
+        return None
+    best = min(rows, key=lambda r: r["objective"])
+    return {"crank_time_s": best["crank_time_s"], "objective": best["objective"],
+            "plan_crank_time_s": sol.crank_time_s, "plan_objective": sol.objective}
 
 
 @dataclass
@@ -484,6 +502,12 @@ def summary(result: OCPResult) -> str:
         missed = [lb for lb, v in tg.items() if not v["met"]]
         lines.append(f"  targets met on: {', '.join(met) or 'none'}"
                      + (f"; missed on: {', '.join(missed)}" if missed else ""))
+    below = result.stats.get("sweep_below_plan")
+    if below is not None:
+        lines.append(f"  note: the sweep's plan at {below['crank_time_s']:.3f} s has a lower "
+                     f"objective ({below['objective']:.4g}) than the free-time plan "
+                     f"({below['plan_objective']:.4g}): the free-time solve ended in a local "
+                     f"optimum")
     if result.pareto:
         lines.append("  Pareto sweep (ocp replayed on the nominal plant):")
         lines.append(f"  {'T_crank':>8s} {'status':>26s} {'peak|a_x|':>9s} {'P_MG1':>6s} "
