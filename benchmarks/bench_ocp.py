@@ -14,7 +14,8 @@ Run: ``python benchmarks/bench_ocp.py [--repeats 5] [--quick] [--json out.json]`
    intervals calling the same stage expressions, default options; its build and solve time
    and hevopt's speed-up.
 3. Solve time for N = 250, 500, 1000, 2000, 4000 over the same 1 s horizon, and the growth
-   exponent fitted to ``t = c N^p`` (least squares in log-log).
+   exponent fitted to ``t = c N^p`` (least squares in log-log, over the N that converged); the
+   repeats go round the Ns, so that the machine's load drifting weighs on every N alike.
 4. The same with the file's robustness terms in the objective (``ripple_robust``,
    ``crank_robust``).
 
@@ -218,12 +219,33 @@ def opti_baseline(ocp: TorqueOCP, setup, tr: Transcription) -> dict:
 
 
 def growth(Ns: list[int], repeats: int, robust: bool = False) -> dict:
-    rows = []
+    """Solve time against N. The repeats go round the Ns (N = 250, 500, ..., then again), so
+    that a change of the machine's load over the minutes of the run weighs on every N alike
+    instead of on the last ones."""
+    built = []
     for N in Ns:
         ocp, setup, tr = reference(N, robust=robust)
-        r = timed_solves(ocp, setup, tr, repeats)
-        rows.append(r)
-        print(f"  N = {N:5d}: build {r['build_time_s']:.2f} s, median solve "
+        t0 = time.perf_counter()
+        nlp = build_event_nlp(ocp, setup, tr)
+        built.append((ocp, setup, tr, nlp, time.perf_counter() - t0))
+    rows = [{"N": N, "build_time_s": b[4], "solve_times_s": [], "iterations": [],
+             "status": [], "objective": []} for N, b in zip(Ns, built, strict=True)]
+    for _ in range(repeats):
+        for (ocp, setup, tr, nlp, _b), r in zip(built, rows, strict=True):
+            if r["status"] and r["status"][-1].startswith("failed"):
+                continue
+            try:
+                s = solve_event_ocp(ocp, setup, tr, nlp=nlp)
+                r["solve_times_s"].append(s.stats["first_solve"]["solve_time_s"])
+                r["iterations"].append(s.iterations)
+                r["status"].append(s.status)
+                r["objective"].append(s.objective)
+            except Exception as exc:  # noqa: BLE001 - a failed solve is a result here
+                r["status"].append(f"failed: {getattr(exc, 'solver_status', exc)}")
+    for r in rows:
+        r["median_solve_s"] = statistics.median(r["solve_times_s"]) if r["solve_times_s"] \
+            else None
+        print(f"  N = {r['N']:5d}: build {r['build_time_s']:.2f} s, median solve "
               f"{_f(r['median_solve_s'])} s, iterations {r['iterations']}, {r['status'][-1]}",
               flush=True)
     ok = [(r["N"], r["median_solve_s"]) for r in rows if r["median_solve_s"]]
@@ -238,7 +260,8 @@ def growth(Ns: list[int], repeats: int, robust: bool = False) -> dict:
     if len(per_it) >= 2:
         p_it = float(np.polyfit(np.log([a for a, _ in per_it]), np.log([b for _, b in per_it]),
                                 1)[0])
-    return {"rows": rows, "exponent": p, "exponent_per_iteration": p_it}
+    return {"rows": rows, "exponent": p, "exponent_per_iteration": p_it,
+            "converged": [r["N"] for r in rows if r["median_solve_s"]]}
 
 
 def _f(x: float | None) -> str:
@@ -355,12 +378,12 @@ def main() -> None:
     g = growth(Ns, max(1, min(args.repeats, 3)))
     out["growth"] = g
     print(f"  fitted exponent t ~ N^p: p = {_f(g['exponent'])} (per iteration "
-          f"{_f(g['exponent_per_iteration'])})")
+          f"{_f(g['exponent_per_iteration'])}), over the N that converged: {g['converged']}")
     print("4. growth with N, with the file's robustness terms (one solve each)")
     gr = growth(Ns, 1, robust=True)
     out["growth_robust"] = gr
     print(f"  fitted exponent t ~ N^p: p = {_f(gr['exponent'])} (per iteration "
-          f"{_f(gr['exponent_per_iteration'])})")
+          f"{_f(gr['exponent_per_iteration'])}), over the N that converged: {gr['converged']}")
     if args.json is not None:
         args.json.write_text(json.dumps(out, indent=2, default=str))
 
