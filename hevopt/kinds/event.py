@@ -330,6 +330,8 @@ def solve(problem: Problem, *, progress: bool = False) -> EventResult:
         if kind.prepare is not None:
             prepare.setdefault(kind.prepare, []).extend(
                 (spec.strategy_options[name], s) for s in setups.values())
+    if prepare and progress:
+        print("  preparing the strategies (the torque OCPs of every event)", flush=True)
     prepared = [fn(items) for fn, items in prepare.items()]
     for ev, setup in setups.items():
         runs[ev] = {}
