@@ -109,23 +109,32 @@ def _instructions(ocp: TorqueOCP, setup, tr: Transcription, lifted: bool) -> dic
                                                             "f_hess")}
 
 
-def hpipm_step(ocp: TorqueOCP, setup, tr: Transcription, iterations: int = 30) -> dict:
-    """A Riccati-based QP solver's interior-point iteration on the reference's KKT structure,
-    for scale: HPIPM (CasADi's ``conic``) on the QP at the warm start (Gauss-Newton Hessian,
-    exact constraint Jacobian, the NLP's bounds; equal bounds widened by 1e-6, the repeated
-    T_c and u_prev bounds left to the dynamics), a fixed number of its iterations timed."""
-    from hevopt.ocp import OCP_STATES, _interp_rows, _warm_start  # noqa: PLC0415
+def _reference_start(nlp, setup) -> tuple[dict, np.ndarray, np.ndarray, dict]:
+    """Grid, NLP parameters, warm start and bounds of the reference (cranking time 0.5 s
+    given), exactly as hevopt's solve makes them (the compensation strategy's trajectory)."""
+    from hevopt.ocp import _interp_rows, _warm_start  # noqa: PLC0415
 
-    nlp = build_event_nlp(ocp, setup, replace(tr, hessian="gauss-newton"))
     grid = nlp.grid(T_CRANK, False)
     pg = nlp.global_params()
     xs, t_sim, u_sim = _warm_start(nlp, T_CRANK)
     t = nlp.node_times(grid, T_CRANK)
     U0 = _interp_rows(t[:-1], t_sim[:-1], u_sim)
     X0 = nlp.to_ocp_state(_interp_rows(t, t_sim, xs), np.vstack([setup.x0[-2:], U0]), T_CRANK)
-    v0 = nlp.pack(X0, U0)
     x0o = nlp.to_ocp_state(setup.x0, setup.x0[-2:], T_CRANK)
+    X0[0, :13] = x0o[:13]
     b = nlp.bounds(grid, (T_CRANK, T_CRANK), x0o, setup.x0[-2:], None)
+    return grid, pg, nlp.pack(X0, U0), b
+
+
+def hpipm_step(ocp: TorqueOCP, setup, tr: Transcription, iterations: int = 30) -> dict:
+    """A Riccati-based QP solver's interior-point iteration on the reference's KKT structure,
+    for scale: HPIPM (CasADi's ``conic``) on the QP at the warm start (Gauss-Newton Hessian,
+    exact constraint Jacobian, the NLP's bounds; equal bounds widened by 1e-6, the repeated
+    T_c and u_prev bounds left to the dynamics), a fixed number of its iterations timed."""
+    from hevopt.ocp import OCP_STATES  # noqa: PLC0415
+
+    nlp = build_event_nlp(ocp, setup, replace(tr, hessian="gauss-newton"))
+    grid, pg, v0, b = _reference_start(nlp, setup)
     p = np.concatenate([pg, grid["Q"].T.ravel()])
     S = nlp.solver
     _, gf = S.get_function("nlp_grad_f")(v0, p)
@@ -162,23 +171,8 @@ def opti_baseline(ocp: TorqueOCP, setup, tr: Transcription) -> dict:
     """The same NLP in CasADi Opti (MX), a loop over intervals, default options."""
     nlp = build_event_nlp(ocp, setup, replace(tr, jit=False))
     N, nx, nv = nlp.N, nlp.nx, nlp.nv
-    grid = nlp.grid(T_CRANK, False)
-    pg = nlp.global_params()
     # bounds and warm start exactly as hevopt uses them
-    from hevopt.ocp import _warm_start  # noqa: PLC0415
-
-    xs, t_sim, u_sim = _warm_start(nlp, T_CRANK)
-    t = nlp.node_times(grid, T_CRANK)
-    from hevopt.ocp import _interp_rows  # noqa: PLC0415
-
-    xp = _interp_rows(t, t_sim, xs)
-    U0 = _interp_rows(t[:-1], t_sim[:-1], u_sim)
-    up = np.vstack([setup.x0[-2:], U0])
-    X0 = nlp.to_ocp_state(xp, up, T_CRANK)
-    X0[0, :13] = nlp.to_ocp_state(setup.x0, setup.x0[-2:], T_CRANK)[:13]
-    v0 = nlp.pack(X0, U0)
-    x0o = nlp.to_ocp_state(setup.x0, setup.x0[-2:], T_CRANK)
-    b = nlp.bounds(grid, (T_CRANK, T_CRANK), x0o, setup.x0[-2:], None)
+    grid, pg, v0, b = _reference_start(nlp, setup)
     t0 = time.perf_counter()
     opti = ca.Opti()
     Z = opti.variable(nx + nv, N)

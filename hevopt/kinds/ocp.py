@@ -342,7 +342,6 @@ def solve(problem: Problem, *, progress: bool = False) -> OCPResult:
                      setup=setup, stats=stats)
 
 
-
 def _sweep_below_plan(spec: OCPProblemSpec, sol: OCPSolution, pareto: list[dict[str, Any]]
                       ) -> dict[str, Any] | None:
     """With a free cranking time, the sweep point (within the bounds) whose objective is below
@@ -350,8 +349,8 @@ def _sweep_below_plan(spec: OCPProblemSpec, sol: OCPSolution, pareto: list[dict[
     many), and the user should know a better plan exists."""
     lo, hi = spec.ocp.crank_time_s
     rows = [r for r in pareto if r.get("objective") is not None and lo <= r["crank_time_s"] <= hi
-            and r["objective"] < sol.objective * (1 - 1e-9)]
-    if hi <= lo or not rows:
+            and r["objective"] < sol.objective * (1 - 1e-9)] if hi > lo else []
+    if not rows:
         return None
     best = min(rows, key=lambda r: r["objective"])
     return {"crank_time_s": best["crank_time_s"], "objective": best["objective"],
