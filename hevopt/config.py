@@ -8,6 +8,8 @@ key, the value and what is allowed. :meth:`Table.done` rejects keys nobody asked
 from __future__ import annotations
 
 import math
+import os
+import stat
 import tomllib
 from collections.abc import Iterable
 from pathlib import Path
@@ -15,20 +17,65 @@ from typing import Any
 
 from .errors import ProblemError
 
-__all__ = ["Table", "read_toml"]
+__all__ = ["MAX_INPUT_BYTES", "Table", "read_input_bytes", "read_toml"]
 
 _MISSING = object()
 MAX_MAGNITUDE = 1e12
 """Largest magnitude accepted for any number in a problem or vehicle file."""
 
 
+MAX_INPUT_BYTES = 10_000_000
+"""Largest input file hevopt reads (problem, vehicle, tuning and gains files), bytes."""
+
+
+def read_input_bytes(path: str | Path, *, limit: int = MAX_INPUT_BYTES) -> bytes:
+    """The bytes of an input file that is a regular file of at most ``limit`` bytes.
+
+    Every file hevopt reads is untrusted: a FIFO would block, ``/dev/zero`` would never end and
+    a huge file would fill memory. The file is opened without blocking and checked on the open
+    descriptor (no race between the check and the read), and at most ``limit + 1`` bytes are read.
+
+    Raises
+    ------
+    ProblemError
+        Naming the file, for a missing or unreadable file, one that is not a regular file, or
+        one over the limit.
+    """
+    p = Path(path)
+    try:
+        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+    except (OSError, ValueError) as exc:
+        why = getattr(exc, "strerror", None) or str(exc)
+        raise ProblemError(p, None, str(p), f"cannot read the file ({why})") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise ProblemError(p, None, str(p), "a regular file is expected (not a folder, "
+                                                "device, FIFO or socket)")
+        if info.st_size > limit:
+            raise ProblemError(p, None, f"{info.st_size} bytes",
+                               f"an input file of at most {limit} bytes is expected")
+        chunks, size = [], 0
+        while size <= limit:
+            chunk = os.read(fd, min(1 << 20, limit + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    except OSError as exc:
+        raise ProblemError(p, None, str(p), f"cannot read the file ({exc.strerror})") from None
+    finally:
+        os.close(fd)
+    if size > limit:
+        raise ProblemError(p, None, f"more than {limit} bytes",
+                           f"an input file of at most {limit} bytes is expected")
+    return b"".join(chunks)
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
     """Read a TOML file; unreadable or malformed files are a :class:`ProblemError`."""
     p = Path(path)
-    try:
-        raw = p.read_bytes()
-    except OSError as exc:
-        raise ProblemError(p, None, str(p), f"cannot read the file ({exc.strerror})") from None
+    raw = read_input_bytes(p)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
