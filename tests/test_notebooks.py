@@ -12,6 +12,8 @@ nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
+# Notebooks that solve a torque OCP take a minute or more: the slow tier runs them.
+TIERED = [pytest.param(p, marks=pytest.mark.slow) if "ocp" in p.stem else p for p in NOTEBOOKS]
 
 
 def test_there_are_notebooks():
@@ -19,7 +21,7 @@ def test_there_are_notebooks():
                                            "paper-reproduction.ipynb"}
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", TIERED, ids=lambda p: p.stem)
 def test_notebook_executes(path, tmp_path, monkeypatch):
     # Run a copy beside a link to problems/, so outputs (gains.json, results/) land in tmp.
     (tmp_path / "notebooks").mkdir()

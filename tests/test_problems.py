@@ -15,11 +15,24 @@ from hevopt.problem import is_problem_file
 CATALOGUE = sorted(p for p in PROBLEMS.glob("*.toml") if is_problem_file(p))
 
 
+def _solves_an_ocp(path) -> bool:
+    """A torque OCP, or a comparison with an optimal-control strategy: tens of seconds each."""
+    from hevopt.config import read_toml
+
+    data = read_toml(path)
+    strategies = data.get("strategies", [])
+    return data["kind"] == "torque-ocp" or any(str(s).startswith("ocp") for s in strategies)
+
+
+# The OCP solves run in the slow tier (.ci/run runs it after the fast one).
+TIERED = [pytest.param(p, marks=pytest.mark.slow) if _solves_an_ocp(p) else p for p in CATALOGUE]
+
+
 def test_catalogue_is_not_empty():
     assert any(p.name == "paper-two-mass.toml" for p in CATALOGUE)
 
 
-@pytest.mark.parametrize("path", CATALOGUE, ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", TIERED, ids=lambda p: p.stem)
 def test_problem_solves_from_the_cli(path, tmp_path, capsys):
     out = tmp_path / path.stem
     status = main(["solve", str(path), "--out", str(out)])
