@@ -6,24 +6,121 @@ ripple-compensation split and a saturation helper. The coefficients are written 
 significant digits (exact doubles) inside the functions; the only state is the caller's struct:
 no allocation, no globals, no libm. The arithmetic is the same as :class:`hevopt.runtime.GainController`
 (sums in index order).
+
+A gains file is untrusted input. Only three things from it reach the generated text: finite
+numbers (``repr`` of a double), integers (matrix sizes, the delay) and free text, which goes
+into comments through :func:`c_comment_text` only. The prefix, the one identifier the user
+chooses, is checked by :func:`check_prefix`.
 """
 
 from __future__ import annotations
 
+import math
+import os
 import re
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
 from .errors import ProblemError
 from .gains import Gains, load_gains
-from .results import atomic_write
 
-__all__ = ["export_c", "render_c"]
+__all__ = ["API_FUNCTIONS", "MAX_PREFIX_LENGTH", "c_comment_text", "check_prefix", "export_c",
+           "render_c"]
+
+API_FUNCTIONS = ("init", "step", "ripple_compensation", "saturate")
+"""The generated functions, ``<prefix>_<name>``: the only symbols the object file defines."""
+
+MAX_PREFIX_LENGTH = 28
+"""Longest ``--prefix``: C99 (5.2.4.1) and MISRA C:2012 Rule 5.1 ask only that external names be
+distinct within their first 31 characters; ``<prefix>_step`` and ``<prefix>_saturate`` first
+differ at the prefix's length + 3."""
+
+MAX_COMMENT_TEXT = 200
+"""Longest piece of free text copied into a comment (characters, after escaping)."""
+
+# C99, C11 and C23 keywords (the ones with a leading underscore are caught as reserved anyway).
+_C_KEYWORDS = frozenset("""
+    auto break case char const continue default do double else enum extern float for goto if
+    inline int long register restrict return short signed sizeof static struct switch typedef
+    union unsigned void volatile while alignas alignof bool constexpr false nullptr
+    static_assert thread_local true typeof typeof_unqual
+""".split())
+
+# Names the C standard reserves (C99 7.1.3, 7.26 and C11 7.31 future library directions) that
+# a generated name could hit: functions/types <prefix>_..., macros <PREFIX>_...
+_RESERVED_FUNCTION = re.compile(r"(is|to|str|mem|wcs)[a-z]|(atomic|memory_order|cnd|mtx|thrd|tss)_")
+_RESERVED_MACRO = re.compile(r"E[0-9A-Z]|(LC|SIG|FE|ATOMIC|TIME)_[A-Z]|SIG[A-Z]|(PRI|SCN)[a-zX]")
+_MACROS = ("H", "NX", "NY", "NU", "NM", "SAMPLE_TIME_S")
+
+
+def check_prefix(prefix: str) -> str:
+    """The ``--prefix`` if every name generated from it is a valid, unreserved C identifier.
+
+    Allowed: an ASCII letter, then letters, digits and ``_``, at most :data:`MAX_PREFIX_LENGTH`
+    characters, not a C keyword, and no generated name (``<prefix>_init``, ``<PREFIX>_NX``, ...)
+    reserved by the C standard (a leading underscore, ``str...``, ``E...``, ``SIG_...``, ...).
+
+    Raises
+    ------
+    ProblemError
+        Naming ``--prefix``, the value and what is allowed.
+    """
+    def bad(why: str) -> ProblemError:
+        return ProblemError("", "--prefix", prefix, why)
+
+    if not isinstance(prefix, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", prefix):
+        raise bad("a C identifier is expected: an ASCII letter, then letters, digits and '_'")
+    if len(prefix) > MAX_PREFIX_LENGTH:
+        raise bad(f"at most {MAX_PREFIX_LENGTH} characters, so that the generated functions differ "
+                  "within C99's 31 significant characters")
+    if prefix in _C_KEYWORDS:
+        raise bad("a C keyword is not a prefix")
+    functions = [f"{prefix}_{f}" for f in (*API_FUNCTIONS, "state")]
+    macros = [f"{prefix.upper()}_{m}" for m in _MACROS]
+    for name in functions:
+        if _RESERVED_FUNCTION.match(name):
+            raise bad(f"'{name}' is a name the C standard reserves for its library")
+    for name in macros:
+        if _RESERVED_MACRO.match(name):
+            raise bad(f"'{name}' is a macro name the C standard reserves for its headers")
+    return prefix
+
+
+def c_comment_text(text: str, limit: int = MAX_COMMENT_TEXT) -> str:
+    """Free text made inert for a ``/* ... */`` comment of generated C.
+
+    Kept: printable ASCII except the backslash. Every other character (newline, controls,
+    non-ASCII, backslash) becomes ``<U+XXXX>``. No two of ``*``, ``/`` and ``?`` stay side by
+    side (a space goes between them) and none stays at either end (a space is added), and the
+    text is cut at ``limit`` characters with ``...``.
+
+    Why this is enough: the C translation phases act on a comment's text only through trigraphs
+    (``??/`` is a backslash under ``-std=c99``; every trigraph starts with ``??``), line splicing
+    (backslash-newline), the comment's end ``*/`` and, for ``-Wcomment``, a ``/*`` inside it.
+    None of these can form inside the text nor with the template's characters around it. The
+    result is one line (the template's `` * `` layout holds) and pure ASCII (no bidirectional
+    controls, which gcc warns about, no encoding question).
+    """
+    out = "".join(ch if " " <= ch <= "~" and ch != "\\" else f"<U+{ord(ch):04X}>"
+                  for ch in str(text))
+    out = re.sub(r"(?<=[*/?])(?=[*/?])", " ", out)
+    if out.startswith(("*", "/", "?")):
+        out = " " + out
+    if out.endswith(("*", "/", "?")):
+        out += " "
+    if len(out) > limit:
+        out = out[: limit - 3] + "..."  # "..." ends it: nothing can pair across the cut
+    return out
 
 
 def _num(v: float) -> str:
-    text = repr(float(v))
-    if "e" not in text and "." not in text and "inf" not in text and "nan" not in text:
+    """A double as a C literal that reads back exactly (``repr``); finite values only."""
+    x = float(v)
+    if not math.isfinite(x):
+        raise ValueError(f"a finite coefficient is expected, got {x!r}")
+    text = repr(x)
+    if "e" not in text and "." not in text:
         text += ".0"
     return text
 
@@ -38,27 +135,35 @@ def _dot(row: Sequence[float], vec: str) -> str:
 
 
 def render_c(gains: Gains, prefix: str = "hevopt_ctrl") -> tuple[str, str]:
-    """The header and source text for a gains file."""
-    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", prefix):
-        raise ProblemError("", "--prefix", prefix, "a C identifier is expected")
+    """The header and source text for a gains file (pure ASCII).
+
+    Raises
+    ------
+    ProblemError
+        For a bad ``prefix`` (see :func:`check_prefix`).
+    """
+    check_prefix(prefix)
+    t = c_comment_text
     ss = gains.discrete.state_space
     act = gains.actuation
-    nx, ny = len(ss.A), len(ss.B[0]) if ss.B else len(ss.D[0])
-    nu = len(ss.D)
+    nx, ny, nu = len(ss.A), len(gains.controller.inputs), len(gains.controller.outputs)
     nm = len(act.to_motors)
     P = prefix.upper()
     inputs = ", ".join(f"{s.name} [{s.units}]" for s in gains.controller.inputs)
     outputs = ", ".join(f"{s.name} [{s.units}]" for s in gains.controller.outputs)
     motors = ", ".join(act.motors)
-    header = f"""/* {prefix}.h: generated by hevopt from gains file '{gains.problem.name}'
- * (schema {gains.schema_version}, created {gains.created_utc}). Do not edit.
+    ts = _num(gains.discrete.sample_time_s)
+    unstable = ("\n * WARNING: the file declares an unstable controller (discrete.unstable_ok);"
+                "\n * its state can grow without bound." if gains.discrete.unstable_ok else "")
+    header = f"""/* {prefix}.h: generated by hevopt from gains file '{t(gains.problem.name)}'
+ * (schema {t(gains.schema_version)}, created {t(gains.created_utc)}). Do not edit.
  *
- * Discrete-time controller, sample time {_num(gains.discrete.sample_time_s)} s,
- * {gains.discrete.delay_samples} sample(s) of delay included in the state.
- *   inputs  y: {inputs}
- *   outputs u: {outputs}
- *   motors   : {motors} (torque corrections, N m, added to the motors' references)
- * Law: {gains.controller.law}
+ * Discrete-time controller, sample time {ts} s,
+ * {int(gains.discrete.delay_samples)} sample(s) of delay included in the state.{unstable}
+ *   inputs  y: {t(inputs)}
+ *   outputs u: {t(outputs)}
+ *   motors   : {t(motors)} (torque corrections, N m, added to the motors' references)
+ * Law: {t(gains.controller.law)}
  *
  * API: call {prefix}_init() once, then {prefix}_step() every sample. The caller owns the
  * state struct; nothing is allocated and there are no globals.
@@ -70,7 +175,7 @@ def render_c(gains: Gains, prefix: str = "hevopt_ctrl") -> tuple[str, str]:
 #define {P}_NY {ny}
 #define {P}_NU {nu}
 #define {P}_NM {nm}
-#define {P}_SAMPLE_TIME_S {_num(gains.discrete.sample_time_s)}
+#define {P}_SAMPLE_TIME_S {ts}
 
 typedef struct {{
     double x[{max(nx, 1)}];  /* controller state */
@@ -92,7 +197,7 @@ void {prefix}_saturate(double motor_nm[{nm}]);
 
 #endif /* {P}_H */
 """
-    lines = [f'/* {prefix}.c: generated by hevopt. Do not edit. */',
+    lines = [f"/* {prefix}.c: generated by hevopt. Do not edit. */",
              f'#include "{prefix}.h"', "",
              f"void {prefix}_init({prefix}_state *s)", "{"]
     if nx:
@@ -102,18 +207,22 @@ void {prefix}_saturate(double motor_nm[{nm}]);
     lines += ["}", "",
               f"void {prefix}_step({prefix}_state *s, const double y[{ny}], double u[{nu}], "
               f"double motor_nm[{nm}])", "{"]
-    if nx:
-        lines.append(f"    double xn[{nx}];")
+    body = [f"    double xn[{nx}];"] if nx else []
     for i in range(nu):
         cx = _dot(ss.C[i], "s->x") if nx else "0.0"
         dy = _dot(ss.D[i], "y")
-        lines.append(f"    u[{i}] = ({cx}) + ({dy});" if nx else f"    u[{i}] = {dy};")
+        body.append(f"    u[{i}] = ({cx}) + ({dy});" if nx else f"    u[{i}] = {dy};")
     for i in range(nx):
-        lines.append(f"    xn[{i}] = ({_dot(ss.A[i], 's->x')}) + ({_dot(ss.B[i], 'y')});")
+        body.append(f"    xn[{i}] = ({_dot(ss.A[i], 's->x')}) + ({_dot(ss.B[i], 'y')});")
     for i in range(nx):
-        lines.append(f"    s->x[{i}] = xn[{i}];")
+        body.append(f"    s->x[{i}] = xn[{i}];")
     for m in range(nm):
-        lines.append(f"    motor_nm[{m}] = {_dot(act.to_motors[m], 'u')};")
+        body.append(f"    motor_nm[{m}] = {_dot(act.to_motors[m], 'u')};")
+    # A static gain without delay has no state, a zero gain reads no input: -Wextra would
+    # flag the unused parameter.
+    code = "\n".join(body)
+    unused = [f"    (void){v};" for v, use in (("s", "s->"), ("y", "y[")) if use not in code]
+    lines += [*unused, *body]
     rc = act.ripple_compensation
     lines += ["}", "",
               f"void {prefix}_ripple_compensation(double dT_E_nm, double motor_nm[2])", "{",
@@ -128,10 +237,35 @@ void {prefix}_saturate(double motor_nm[{nm}]);
 
 
 def export_c(gains_path: str | Path, out: str | Path, *, prefix: str = "hevopt_ctrl") -> list[Path]:
-    """Validate a gains file and write ``<prefix>.h`` and ``<prefix>.c`` into ``out``."""
+    """Validate a gains file and write ``<prefix>.h`` and ``<prefix>.c`` into ``out``.
+
+    Nothing is written unless the prefix and the file are valid; the two files are renamed into
+    place together once both are complete.
+
+    Raises
+    ------
+    ProblemError
+        For a bad prefix, an invalid gains file or an output folder that cannot be written.
+    """
+    check_prefix(prefix)
     gains = load_gains(gains_path)
     header, source = render_c(gains, prefix)
     out = Path(out)
-    h = atomic_write(out / f"{prefix}.h", lambda p: p.write_text(header, encoding="utf-8"))
-    c = atomic_write(out / f"{prefix}.c", lambda p: p.write_text(source, encoding="utf-8"))
-    return [h, c]
+    files = {out / f"{prefix}.h": header, out / f"{prefix}.c": source}
+    tmps: list[Path] = []
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for target, text in files.items():
+            fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", dir=out)
+            tmps.append(Path(tmp))
+            with os.fdopen(fd, "w", encoding="ascii", newline="\n") as fh:
+                fh.write(text)
+        for tmp, target in zip(tmps, files, strict=True):
+            os.replace(tmp, target)
+    except OSError as exc:
+        raise ProblemError(out, "--out", str(out), f"cannot write the C files ({exc.strerror})"
+                           ) from None
+    finally:
+        for tmp in tmps:
+            tmp.unlink(missing_ok=True)
+    return list(files)

@@ -46,6 +46,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ProblemError
+from .strictjson import check_tree, json_path, read_json
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -192,7 +193,11 @@ class TransferFunction:
 
 @dataclass(frozen=True)
 class Discrete:
-    """The controller as run at ``sample_time_s`` (s), with ``delay_samples`` of delay."""
+    """The controller as run at ``sample_time_s`` (s), with ``delay_samples`` of delay.
+
+    ``unstable_ok`` is the file's optional declaration that ``state_space.A`` may have a
+    spectral radius >= 1; ``None`` when the key is absent (read as false).
+    """
 
     sample_time_s: float
     delay_samples: int
@@ -200,6 +205,7 @@ class Discrete:
     state_space: StateSpace
     transfer_function: TransferFunction | None
     difference_equation: str
+    unstable_ok: bool | None = dataclasses.field(default=None, metadata={"omit_if_none": True})
 
 
 @dataclass(frozen=True)
@@ -279,7 +285,8 @@ def _thaw(v: Any) -> Any:
     if dataclasses.is_dataclass(v) and not isinstance(v, type):
         if isinstance(v, RegionSpec):
             return v.to_dict()
-        return {f.name: _thaw(getattr(v, f.name)) for f in dataclasses.fields(v)}
+        return {f.name: _thaw(getattr(v, f.name)) for f in dataclasses.fields(v)
+                if not (f.metadata.get("omit_if_none") and getattr(v, f.name) is None)}
     if isinstance(v, Mapping):
         return {k: _thaw(x) for k, x in v.items()}
     if isinstance(v, list | tuple):
@@ -311,6 +318,8 @@ def _convert(tp: Any, v: Any) -> Any:
         return float(v)
     if tp is int:
         return int(v)
+    if tp is bool:
+        return bool(v)
     return v
 
 
@@ -333,13 +342,6 @@ def schema() -> dict[str, Any]:
     return json.loads(text)
 
 
-def _path(parts: Any) -> str:
-    out = ""
-    for p in parts:
-        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
-    return out or "<document>"
-
-
 def _shape(m: Any) -> tuple[int, int]:
     rows = len(m)
     cols = {len(r) for r in m}
@@ -358,6 +360,65 @@ def _close(a: float, b: float, rtol: float = 1e-9, atol: float = 1e-12) -> bool:
     return abs(a - b) <= atol + rtol * max(abs(a), abs(b))
 
 
+MAX_CONTROLLER_STATES = 128
+"""Most states a gains file's discrete controller may have (bounds the checks' and C's size)."""
+
+
+def _check_dynamics(dis: Mapping[str, Any], A: Any, B: Any, C: Any, D: Any, K: Any,
+                    bad: Any) -> None:
+    """The discrete controller is ``u[k] = K y[k - d]``; its transfer function says the same.
+
+    Compared through impulse responses (Markov parameters ``D, CB, CAB, ...``): an ``n``-state
+    system whose response is ``K`` at sample ``d`` and zero at the other samples up to ``d + n``
+    is zero at all later ones (Cayley-Hamilton), and two rational transfer functions of orders
+    ``n`` and ``m`` that agree on ``n + m + 1`` samples are equal. A DC gain alone would let a
+    file drop the delay or add a slow filter.
+    """
+    import numpy as np
+
+    n, d = A.shape[0], int(dis["delay_samples"])
+    tol = {"rtol": 1e-9, "atol": 1e-12 * max(1.0, float(np.abs(K).max(initial=0.0)))}
+    tf = dis["transfer_function"]
+    if tf is not None:
+        if K.shape != (1, 1):
+            raise bad("discrete.transfer_function", tf, "null for more than one input or output")
+        if tf["den"][0] != 1.0:
+            raise bad("discrete.transfer_function.den", tf["den"], "den[0] = 1 (normalised)")
+        if max(len(tf["num"]), len(tf["den"])) > n + 1:
+            raise bad("discrete.transfer_function", tf,
+                      f"at most {n + 1} coefficients for a controller of {n} states")
+    steps = d + n + 2 + (n + 1 if tf is not None else 0)
+    h, M = [D], B
+    for _ in range(1, steps):
+        h.append(C @ M)
+        M = A @ M
+    want = [K if k == d else np.zeros_like(K) for k in range(steps)]
+    for k in range(d + n + 1):
+        if not np.allclose(h[k], want[k], **tol):
+            raise bad("discrete.state_space", f"impulse response {h[k].tolist()} at sample {k}",
+                      f"u[k] = controller.gain y[k - {d}]: an impulse response of "
+                      f"controller.gain at sample delay_samples = {d} and zero at all others")
+    if tf is not None:
+        num, den = tf["num"], tf["den"]
+        g: list[float] = []
+        for k in range(steps):
+            acc = num[k] if k < len(num) else 0.0
+            for i in range(1, min(len(den), k + 1)):
+                acc -= den[i] * g[k - i]
+            g.append(acc)
+        for k in range(steps):
+            if not np.allclose(g[k], h[k][0, 0], **tol):
+                raise bad("discrete.transfer_function", tf,
+                          f"its impulse response ({g[k]!r} at sample {k}) must equal the state "
+                          f"space's ({float(h[k][0, 0])!r})")
+    if n and not dis.get("unstable_ok", False):
+        rho = float(np.abs(np.linalg.eigvals(A)).max())
+        if not rho < 1.0:
+            raise bad("discrete.state_space.A", f"spectral radius {rho!r}",
+                      "a stable controller (spectral radius < 1); a file that means an unstable "
+                      "one says discrete.unstable_ok = true")
+
+
 def check_document(doc: Any, file: str | Path = "<gains>") -> None:
     """Validate gains data against the schema, then check what the schema cannot express.
 
@@ -369,10 +430,11 @@ def check_document(doc: Any, file: str | Path = "<gains>") -> None:
     """
     import jsonschema
 
+    check_tree(doc, file)  # depth, finite numbers of bounded magnitude: before the schema walks it
     validator = jsonschema.Draft202012Validator(schema())
     err = jsonschema.exceptions.best_match(validator.iter_errors(doc))
     if err is not None:
-        raise ProblemError(file, _path(err.absolute_path), err.instance,
+        raise ProblemError(file, json_path(err.absolute_path), err.instance,
                            f"schema {SCHEMA_VERSION}: {err.message}")
 
     def bad(key: str, value: Any, allowed: str) -> ProblemError:
@@ -405,6 +467,15 @@ def check_document(doc: Any, file: str | Path = "<gains>") -> None:
                       f"{n_in} inputs, {n_out} outputs)")
     if len(ss["x0"]) != n:
         raise bad("discrete.state_space.x0", ss["x0"], f"{n} initial states")
+    delay = dis["delay_samples"]
+    if n != n_in * delay:
+        fits = f"delay_samples = {n // n_in}" if n % n_in == 0 else "no delay_samples"
+        raise bad("discrete.delay_samples", delay,
+                  f"the state space has {n} state{'s' if n != 1 else ''}, a delay line of "
+                  f"delay_samples x {n_in} input(s): {fits} fits it")
+    if n > MAX_CONTROLLER_STATES:
+        raise bad("discrete.state_space.A", f"{n} x {n} matrix",
+                  f"at most {MAX_CONTROLLER_STATES} controller states")
     # The discrete controller must have the continuous gain as its DC gain.
     import numpy as np
 
@@ -420,15 +491,7 @@ def check_document(doc: Any, file: str | Path = "<gains>") -> None:
     if not np.allclose(dc, K, rtol=1e-9, atol=1e-12 * max(1.0, float(np.abs(K).max()))):
         raise bad("discrete.state_space", dc.tolist(),
                   f"the DC gain D + C (I - A)^-1 B must equal controller.gain {K.tolist()}")
-    tf = dis["transfer_function"]
-    if tf is not None:
-        if (n_in, n_out) != (1, 1):
-            raise bad("discrete.transfer_function", tf, "null for more than one input or output")
-        if tf["den"][0] != 1.0:
-            raise bad("discrete.transfer_function.den", tf["den"], "den[0] = 1 (normalised)")
-        if not _close(sum(tf["num"]) / sum(tf["den"]), K[0, 0]):
-            raise bad("discrete.transfer_function", tf,
-                      f"its DC gain must equal controller.gain {K.tolist()}")
+    _check_dynamics(dis, A, B, C, D, K, bad)
     # Actuation: shapes and consistency with the gear ratios.
     n_mot = len(act["motors"])
     if _shape(act["to_motors"]) != (n_mot, n_out):
@@ -436,7 +499,9 @@ def check_document(doc: Any, file: str | Path = "<gains>") -> None:
     if len(act["motor_torque_limits_nm"]) != n_mot:
         raise bad("actuation.motor_torque_limits_nm", act["motor_torque_limits_nm"],
                   f"{n_mot} limits, one per motor")
-    if not _close(act["ring_factor"], 1.0 / act["eta"]):
+    # Relative tolerances only: with an absolute one, eta = 1e12 let ring_factor = 0 and
+    # to_motors = 0 pass as "split x ring_factor" (a controller that never reaches the motors).
+    if not _close(act["ring_factor"], 1.0 / act["eta"], atol=0.0):
         raise bad("actuation.ring_factor", act["ring_factor"], "1/eta (Eq. 36)")
     i01, i02 = act["i01"], act["i02"]
     if i01 == i02:
@@ -449,9 +514,15 @@ def check_document(doc: Any, file: str | Path = "<gains>") -> None:
                       f"the pure ring-torque split {want} of i01, i02")
         for r in range(2):
             for c in range(n_out):
-                if not _close(act["to_motors"][r][c], want[r] * act["ring_factor"]):
+                if not _close(act["to_motors"][r][c], want[r] * act["ring_factor"], atol=0.0):
                     raise bad(f"actuation.to_motors[{r}][{c}]", act["to_motors"][r][c],
                               "split x ring_factor for a torque at the differential")
+    else:  # u are the motor torques themselves
+        eye = [[1.0 if r == c else 0.0 for c in range(n_out)] for r in range(n_mot)]
+        if ctl["type"] == "relative-speed-feedback" or act["to_motors"] != eye:
+            raise bad("actuation.to_motors", act["to_motors"],
+                      "the identity for output_location 'motors' (u are the motor torques), "
+                      "which a relative-speed feedback (a torque at the differential) is not")
     rc = act["ripple_compensation"]
     if not (_close(rc["k1"], i02 / (i01 - i02)) and _close(rc["k2"], -i01 / (i01 - i02))):
         raise bad("actuation.ripple_compensation", rc,
@@ -469,6 +540,9 @@ def check_document(doc: Any, file: str | Path = "<gains>") -> None:
 def validate_file(path: str | Path) -> dict[str, Any]:
     """Read a gains file and validate it; returns its data.
 
+    The file is read by :func:`hevopt.strictjson.read_json`: a regular file of bounded size,
+    no duplicate keys, finite numbers of magnitude <= 1e12, no deep nesting.
+
     Raises
     ------
     ProblemError
@@ -476,19 +550,7 @@ def validate_file(path: str | Path) -> dict[str, Any]:
         file, the key, the value and what is allowed.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ProblemError(p, None, str(p), f"cannot read the file ({exc.strerror})") from None
-    except UnicodeDecodeError:
-        raise ProblemError(p, None, "<bytes>", "a UTF-8 JSON file is expected") from None
-    try:
-        doc = json.loads(text, parse_constant=_reject_constant)
-    except json.JSONDecodeError as exc:
-        raise ProblemError(p, None, exc.msg, f"valid JSON is expected (line {exc.lineno})"
-                           ) from None
-    except ValueError as exc:
-        raise ProblemError(p, None, str(exc), "finite numbers are expected") from None
+    doc = read_json(p)
     if isinstance(doc, dict) and isinstance(doc.get("schema_version"), str):
         major = doc["schema_version"].split(".")[0]
         if major != SCHEMA_VERSION.split(".")[0]:
@@ -496,10 +558,6 @@ def validate_file(path: str | Path) -> dict[str, Any]:
                                f"this hevopt reads schema version {SCHEMA_VERSION}")
     check_document(doc, p)
     return doc
-
-
-def _reject_constant(name: str) -> Any:
-    raise ValueError(f"{name} is not a number")
 
 
 def load_gains(path: str | Path) -> Gains:

@@ -57,6 +57,11 @@ def test_catalogue_has_gain_tuning_problems():
 
 @pytest.mark.skipif(CC is None, reason="no C compiler on this machine")
 def test_generated_c_matches_python(gains_file, tmp_path):
+    _check_against_python(gains_file, tmp_path)
+
+
+def _check_against_python(gains_file, tmp_path):
+    """Export, compile with the strict flags and run the C against runtime.GainController."""
     assert main(["export", "c", str(gains_file), "--out", str(tmp_path)]) == 0
     (tmp_path / "main.c").write_text(HARNESS)
     exe = tmp_path / "ctrl"
@@ -87,6 +92,34 @@ def test_generated_c_matches_python(gains_file, tmp_path):
     rel[np.abs(want) < 1e-280] = np.abs(got - want)[np.abs(want) < 1e-280]
     assert rel.max() <= 1e-12
     assert np.any(np.abs(want[:, 0]) > 0)  # the controller did something
+    return y, got
+
+
+FIXED = (PROBLEMS / "fixed-gain-evaluation.toml").read_text()
+
+
+@pytest.mark.skipif(CC is None, reason="no C compiler on this machine")
+@pytest.mark.parametrize("delay", [0, 1, 2])
+def test_delay_samples_export_and_run(tmp_path, delay):
+    """Delay 0 (no state) to 2: the C compiles with -Wextra -Werror and delays by `delay`."""
+    (tmp_path / "reference-vehicle.toml").write_text(
+        (PROBLEMS / "reference-vehicle.toml").read_text())
+    assert "delay_samples = 1\n" in FIXED
+    (tmp_path / "p.toml").write_text(FIXED.replace("delay_samples = 1\n",
+                                                   f"delay_samples = {delay}\n"))
+    out = tmp_path / "out"
+    assert main(["solve", str(tmp_path / "p.toml"), "--out", str(out), "--quiet",
+                 "--no-figures"]) == 0
+    gains = load_gains(out / "gains.json")
+    d = gains.discrete
+    assert d.delay_samples == delay and len(d.state_space.A) == delay
+    lag = f"y[k-{delay}]" if delay else "y[k]"
+    assert d.difference_equation == f"u[k] = -150.0 * {lag}"
+    assert d.transfer_function.num == (0.0,) * delay + (-150.0,)
+    y, got = _check_against_python(out / "gains.json", tmp_path / "c")
+    # u[k] = -150 y[k - delay]: the C output is the input shifted by `delay` samples
+    assert np.all(got[:delay, 0] == 0.0)
+    assert np.array_equal(got[delay:, 0], -150.0 * y[: y.shape[0] - delay, 0])
 
 
 def test_generated_source_has_no_allocation_or_globals(gains_file, tmp_path):
