@@ -1,14 +1,14 @@
-"""Serialising results and writing outputs atomically.
+"""Serialising results and writing single files atomically.
 
-Every output file is written to a temporary file in the target folder and renamed into
-place, so a failed run never leaves a half-written or overwritten file.
+A single file (``gains.json``, the exported C source) is written to a temporary file beside it,
+flushed and renamed into place, so a failed run never leaves it half-written. A solve's whole
+output set goes through :class:`hevopt.outputs.OutputSet`, which stages the set and puts it in
+place at once. Files get the permissions the user's umask gives (0644 under umask 022).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
 import os
 import tempfile
 from collections.abc import Callable
@@ -18,13 +18,14 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["atomic_write", "save_figure", "to_jsonable", "write_json"]
+__all__ = ["atomic_write", "save_figure", "to_jsonable", "umask", "write_json"]
 
 
 def to_jsonable(obj: Any) -> Any:
     """Plain JSON data from dataclasses, numpy arrays, complex numbers and paths.
 
-    Complex numbers become ``[re, im]``; non-finite floats become ``null``.
+    Complex numbers become ``[re, im]``. NaN and infinities stay floats: :func:`write_json`
+    refuses them (a field that is not available must be ``None`` in the result itself).
     """
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         if hasattr(obj, "to_dict"):
@@ -43,8 +44,7 @@ def to_jsonable(obj: Any) -> Any:
     if isinstance(obj, np.integer):
         return int(obj)
     if isinstance(obj, float | np.floating):
-        v = float(obj)
-        return v if math.isfinite(v) else None
+        return float(obj)
     if isinstance(obj, Path):
         return str(obj)
     if isinstance(obj, Enum):
@@ -52,16 +52,38 @@ def to_jsonable(obj: Any) -> Any:
     return obj
 
 
+def umask() -> int:
+    """The process's file-mode creation mask (read without changing it where Linux allows)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write(path: str | Path, writer: Callable[[Path], None]) -> Path:
-    """Call ``writer(tmp)`` on a temporary path beside ``path``, then rename it into place."""
+    """Call ``writer(tmp)`` on a temporary path beside ``path``, flush it, rename it into place.
+
+    The file gets the umask's permissions, not ``mkstemp``'s 0600.
+    """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=target.suffix,
                                dir=target.parent)
-    os.close(fd)
     tmp_path = Path(tmp)
     try:
+        os.fchmod(fd, 0o666 & ~umask())
+    finally:
+        os.close(fd)
+    try:
         writer(tmp_path)
+        with open(tmp_path, "rb") as fh:
+            os.fsync(fh.fileno())
         os.replace(tmp_path, target)
     except BaseException:
         tmp_path.unlink(missing_ok=True)
@@ -70,9 +92,17 @@ def atomic_write(path: str | Path, writer: Callable[[Path], None]) -> Path:
 
 
 def write_json(path: str | Path, data: Any) -> Path:
-    """Write JSON atomically (indented, finite numbers only)."""
-    text = json.dumps(to_jsonable(data), indent=2, allow_nan=False) + "\n"
-    return atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
+    """Write JSON atomically (indented).
+
+    Raises
+    ------
+    NoSolutionError
+        When a number anywhere is NaN or infinite, naming its JSON path; nothing is written.
+    """
+    from .outputs import json_bytes
+
+    data_bytes = json_bytes(data, Path(path).name)
+    return atomic_write(path, lambda p: p.write_bytes(data_bytes))
 
 
 def save_figure(fig: Any, path: str | Path, dpi: int = 110) -> Path:
