@@ -1,7 +1,9 @@
 """Linear analysis: two-mass frequency response and resonance peak, poles, chain modes.
 
-Numbers come from the CasADi models in :mod:`hevopt.models.driveline`; python-control is used
-only to cross-check and for Bode data in figures, and is imported lazily.
+Numbers come from the CasADi models in :mod:`hevopt.models.driveline`, except the resonance
+peak, which comes from the closed form of ``|G(jw)|^2`` (:class:`TwoMassRational`, checked
+against the CasADi model in the tests); python-control is used only to cross-check and for Bode
+data in figures, and is imported lazily.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from functools import cache
 
 import numpy as np
 
+from .errors import NoSolutionError
 from .models.driveline import (
     CHAIN_PARAMS,
     chain_matrices,
@@ -29,6 +32,7 @@ __all__ = [
     "golden_max",
     "chain_linearization",
     "Peak",
+    "TwoMassRational",
     "chain_modes",
     "gain_db",
     "peak_band",
@@ -36,6 +40,7 @@ __all__ = [
     "two_mass_gain",
     "two_mass_matrices",
     "two_mass_poles",
+    "two_mass_rational",
 ]
 
 TWO_PI = 2.0 * math.pi
@@ -96,9 +101,125 @@ def two_mass_poles(tm: TwoMassParams, f: float = 0.0) -> np.ndarray:
 
 def peak_band(tm: TwoMassParams) -> tuple[float, float]:
     """Search band (Hz): 1.5 x anti-resonance sqrt(k_b/J_b) to 10 x the undamped mode."""
-    anti = math.sqrt(tm.k_b / tm.J_b) / TWO_PI
-    mode = math.sqrt(tm.k_b * (1 / tm.J_d + 1 / tm.J_b)) / TWO_PI
-    return 1.5 * anti, 10.0 * mode
+    rat = two_mass_rational(tm)
+    mode = rat.w0 / TWO_PI
+    return 1.5 * math.sqrt(rat.r) * mode, 10.0 * mode
+
+
+@dataclass(frozen=True)
+class TwoMassRational:
+    """``|G(jw)|^2`` of the two-mass model with feedback ``f`` as a rational function.
+
+    From Eqs. (30) and (34) (with ``B = [1/J_d, 0, 0]^T``), in ``y = 1 - (w/w0)^2``::
+
+        |G(jw)|^2 = scale^2 P(y) / Q(y),
+        P(y) = (y - rc)^2 + beta^2 (1 - y),
+        Q(y) = (1 - y) (y^2 + alpha^2 (1 - y)),
+
+    ``w0^2 = k_b (1/J_d + 1/J_b)`` the undamped mode, ``r = J_d / (J_d + J_b)`` the squared
+    ratio of the anti-resonance ``sqrt(k_b/J_b)`` to ``w0`` and ``rc = 1 - r``, ``alpha = (c_b (1/J_d + 1/J_b)
+    + f/J_d) / w0`` (twice the damping ratio of the elastic pair), ``beta = c_b / (J_b w0)``,
+    ``scale = 1 / (J_d w0)``. The variable is centred on the mode so that a lightly damped
+    peak (``y`` of order ``alpha^2``) keeps its relative precision.
+
+    Attributes
+    ----------
+    w0
+        Undamped mode (rad/s).
+    r, rc, alpha, beta
+        Dimensionless, as above (``rc = J_b / (J_d + J_b)`` computed as such).
+    scale
+        ``1 / (J_d w0)`` in (rad/s)/(N m).
+    """
+
+    w0: float
+    r: float
+    rc: float
+    alpha: float
+    beta: float
+    scale: float
+
+    def y_of_hz(self, freq_hz: np.ndarray) -> np.ndarray:
+        return 1.0 - (TWO_PI * np.asarray(freq_hz, dtype=float) / self.w0) ** 2
+
+    def hz_of_y(self, y: np.ndarray) -> np.ndarray:
+        return self.w0 * np.sqrt(1.0 - np.asarray(y, dtype=float)) / TWO_PI
+
+    def gain_y(self, y: np.ndarray) -> np.ndarray:
+        """``|G|`` ((rad/s)/(N m)) at ``y`` (< 1), in the factored form."""
+        y = np.asarray(y, dtype=float)
+        u = 1.0 - y
+        P = (y - self.rc) ** 2 + self.beta * self.beta * u
+        Q = u * (y * y + self.alpha * self.alpha * u)
+        return self.scale * np.sqrt(P / Q)
+
+    def gain(self, freq_hz: np.ndarray) -> np.ndarray:
+        """``|G(j 2 pi freq)|`` ((rad/s)/(N m))."""
+        return self.gain_y(self.y_of_hz(freq_hz))
+
+    def stationary_poly(self) -> np.ndarray:
+        """Coefficients (highest power first) of ``P' Q - P Q'`` in ``y``: a quartic whose real
+        roots below 1 are the stationary points of ``|G(jw)|`` in ``w > 0``."""
+        a2, b2, rc = self.alpha * self.alpha, self.beta * self.beta, self.rc
+        P = np.array([1.0, -2.0 * rc - b2, rc**2 + b2])
+        Q = np.array([-1.0, 1.0 + a2, -2.0 * a2, a2])
+        return np.polysub(np.polymul(np.polyder(P), Q), np.polymul(P, np.polyder(Q)))
+
+    def stationary_y(self) -> np.ndarray:
+        """The real roots of :meth:`stationary_poly` below 1, Newton-polished.
+
+        The companion-matrix eigenvalues (``numpy.roots``) have an absolute error of order
+        the unit round-off; two Newton steps on the Horner form bring a root near the mode
+        (``y`` of order ``alpha^2``) to relative precision. Roots with a small imaginary part
+        (a nearly double root: a peak about to vanish) are kept by their real part; evaluating
+        the gain at an extra point never raises the maximum above the true one.
+        """
+        c = self.stationary_poly()
+        dc = np.polyder(c)
+        roots = np.roots(c)
+        keep = np.abs(roots.imag) <= 1e-6 * np.maximum(1.0, np.abs(roots))
+        out = []
+        for y in roots.real[keep]:
+            for _ in range(3):
+                d = np.polyval(dc, y)
+                if d == 0 or not math.isfinite(d):
+                    break
+                step = np.polyval(c, y) / d
+                if not math.isfinite(step) or abs(step) > 0.5 * max(abs(y), 1e-300):
+                    break  # not converging to a root at this scale: keep the unpolished one
+                y -= step
+            if y < 1.0:
+                out.append(float(y))
+        return np.array(sorted(out))
+
+
+def two_mass_rational(tm: TwoMassParams, f: float = 0.0) -> TwoMassRational:
+    """The closed form :class:`TwoMassRational` of ``|G(jw)|^2`` with feedback gain ``f``.
+
+    Raises
+    ------
+    NoSolutionError
+        When the parameters make the model degenerate in floating point (a mode or damping
+        ratio that under- or overflows).
+    """
+    J_d, J_b, k_b, c_b = tm.J_d, tm.J_b, tm.k_b, tm.c_b
+    with np.errstate(all="ignore"):
+        inv = 1.0 / J_d + 1.0 / J_b
+        w0 = math.sqrt(k_b) * math.sqrt(inv)
+        r, rc = J_d / (J_d + J_b), J_b / (J_d + J_b)
+        alpha = (c_b * inv + f / J_d) / w0 if w0 > 0 else math.inf
+        beta = c_b / J_b / w0 if w0 > 0 else math.inf
+        rat = TwoMassRational(w0=w0, r=r, rc=rc, alpha=alpha, beta=beta, scale=1.0 / (J_d * w0)
+                              if w0 > 0 else math.inf)
+        ok = (all(math.isfinite(v) and v > 0 for v in (w0, alpha, beta, rat.scale))
+              and r > 0 and rc > 0 and bool(np.all(np.isfinite(rat.stationary_poly()))))
+    if not ok:
+        raise NoSolutionError(
+            f"the two-mass model degenerates in floating point (J_d={J_d:g} kg m^2, "
+            f"J_b={J_b:g} kg m^2, k_b={k_b:g} N m/rad, c_b={c_b:g} N m s/rad, "
+            f"f={f:g} N m s/rad: undamped mode {w0:g} rad/s, 2 x damping ratio {alpha:g}); "
+            "its frequency response cannot be evaluated")
+    return rat
 
 
 @dataclass(frozen=True)
@@ -108,8 +229,9 @@ class Peak:
     Attributes
     ----------
     freq_hz
-        Frequency of an interior local maximum, refined to 1e-4 Hz; ``None`` when the largest
-        gain sits at a band edge (no resonance peak left).
+        Frequency of the largest interior local maximum, a root of ``d|G|^2/dw = 0`` (see
+        :class:`TwoMassRational`); ``None`` when the largest gain sits at a band edge (no
+        resonance peak left).
     gain
         The largest |G| in the band ((rad/s)/(N m)), interior or at an edge.
     band_hz
@@ -121,26 +243,37 @@ class Peak:
     band_hz: tuple[float, float]
 
 
-def resonance_peak(tm: TwoMassParams, f: float = 0.0, *, tol_hz: float = 1e-4,
+def resonance_peak(tm: TwoMassParams, f: float = 0.0, *,
                    band_hz: tuple[float, float] | None = None) -> Peak:
     """The resonance peak of |G(jw)| in :func:`peak_band` (G has a pole at s = 0, so the
     global maximum is meaningless).
 
-    A log-spaced grid locates the maximum; golden-section search refines it to ``tol_hz``.
+    Closed form: ``|G(jw)|^2`` with or without the feedback ``f`` is a quadratic over a cubic
+    in ``w^2`` (:class:`TwoMassRational`), so its stationary points are the real roots of a
+    quartic; the largest of the gains at those inside the band and at the band's edges is the
+    peak, to the precision of the arithmetic whatever the damping.
+
+    Raises
+    ------
+    NoSolutionError
+        When the model degenerates (see :func:`two_mass_rational`) or the band is empty.
     """
+    rat = two_mass_rational(tm, f)
     lo, hi = band_hz if band_hz is not None else peak_band(tm)
-    grid = np.geomspace(lo, hi, 2001)
-    g = two_mass_gain(tm, f, grid)
-    k = int(np.argmax(g))
-    if k == 0 or k == grid.size - 1:
-        return Peak(freq_hz=None, gain=float(g[k]), band_hz=(lo, hi))
-    a, b = grid[k - 1], grid[k + 1]
-
-    def gain_at(x: float) -> float:
-        return float(two_mass_gain(tm, f, np.array([x]))[0])
-
-    fpk, gpk = golden_max(gain_at, a, b, rtol=tol_hz / (4 * b))
-    return Peak(freq_hz=float(fpk), gain=max(gpk, float(g[k])), band_hz=(lo, hi))
+    if not (0 < lo < hi and math.isfinite(hi)):
+        raise NoSolutionError(f"the resonance peak's band {lo:g}-{hi:g} Hz is empty")
+    y_hi, y_lo = (float(v) for v in rat.y_of_hz(np.array([lo, hi])))  # y falls with w
+    ys = rat.stationary_y()
+    cands = np.concatenate([[y_hi, y_lo], ys[(ys > y_lo) & (ys < y_hi)]])
+    with np.errstate(all="ignore"):
+        gains = rat.gain_y(cands)
+    if not np.all(np.isfinite(gains)):
+        raise NoSolutionError(f"the two-mass gain is not finite in the band {lo:g}-{hi:g} Hz "
+                              f"(J_d={tm.J_d:g}, J_b={tm.J_b:g}, k_b={tm.k_b:g}, "
+                              f"c_b={tm.c_b:g}, f={f:g})")
+    k = int(np.argmax(gains))
+    freq = None if k < 2 else float(rat.hz_of_y(cands[k]))
+    return Peak(freq_hz=freq, gain=float(gains[k]), band_hz=(lo, hi))
 
 
 @dataclass(frozen=True)

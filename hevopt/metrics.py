@@ -30,7 +30,11 @@ import numpy as np
 __all__ = [
     "METRIC_UNITS",
     "WD_PARAMETERS",
+    "GOAL_HOLD_S",
+    "IDLE_BAND",
+    "EventGoal",
     "EventMetrics",
+    "event_goal",
     "event_metrics",
     "ocp_targets",
     "sosfilt",
@@ -133,7 +137,7 @@ METRIC_UNITS: Mapping[str, str] = {
     "shaft_torque_swing": "N m", "mg1_peak_power_w": "W", "mg2_peak_power_w": "W",
     "mg1_energy_j": "J", "mg2_energy_j": "J", "battery_peak_power_w": "W",
     "mg1_peak_torque_nm": "N m", "mg2_peak_torque_nm": "N m", "limited_fraction": "-",
-    "engine_speed_error_rpm": "rpm",
+    "battery_limited_fraction": "-", "engine_speed_error_rpm": "rpm",
 }
 
 
@@ -162,7 +166,10 @@ class EventMetrics:
     mg1_peak_torque_nm, mg2_peak_torque_nm
         Peak |actual torque|.
     limited_fraction
-        Fraction of samples in which a motor limit changed the command.
+        Fraction of samples in which a motor limit (torque rate, torque, power, speed)
+        changed the command.
+    battery_limited_fraction
+        Fraction of samples in which the battery's power limit scaled the command.
     engine_speed_error_rpm
         Peak |engine speed - planned speed|.
     """
@@ -185,6 +192,7 @@ class EventMetrics:
     mg1_peak_torque_nm: float
     mg2_peak_torque_nm: float
     limited_fraction: float
+    battery_limited_fraction: float
     engine_speed_error_rpm: float
 
     def to_dict(self) -> dict[str, Any]:
@@ -195,6 +203,75 @@ START_REACHED = 0.98
 """Fraction of idle speed that counts as reaching it (start's duration)."""
 STOP_REST = 0.03
 """Fraction of idle speed below which the engine counts as at rest (stop's duration)."""
+
+
+GOAL_HOLD_S = 0.2
+"""Length of the event's end over which its goal must hold (s)."""
+IDLE_BAND = (0.97, 1.2)
+"""Start goal: the engine's mean speed at the end lies within these fractions of idle speed.
+The engine-speed loop holds idle within 3 %; a torque-OCP plan keeps it in ``[idle, (1 +
+post_speed_band) idle]`` after cranking, ``post_speed_band = 0.2`` by default
+(:class:`hevopt.ocp.OCPLimits`)."""
+
+
+@dataclass(frozen=True)
+class EventGoal:
+    """Whether an event reached its goal (see :func:`event_goal`).
+
+    Attributes
+    ----------
+    reached
+        Start: idle reached and held; stop: the engine at rest.
+    reason
+        Why not (``None`` when reached), with the engine speeds seen.
+    """
+
+    reached: bool
+    reason: str | None = None
+
+
+def event_goal(t_s: np.ndarray, w_e: np.ndarray, *, event: str, idle_speed_rad_s: float,
+               ramp_time_s: float, hold_s: float = GOAL_HOLD_S) -> EventGoal:
+    """The one goal rule of a start or stop event.
+
+    Over the event's last ``hold_s`` after the planned ramp (at least the last sample):
+
+    * start, idle reached and held: the mean engine speed lies in :data:`IDLE_BAND` x idle
+      (the mean, as a fired engine's speed swings with its firing pulses: a few per cent at
+      idle) and the engine never stalls (its speed stays above :data:`STOP_REST` x idle);
+    * stop, at rest: the engine speed stays below :data:`STOP_REST` x idle.
+
+    Parameters
+    ----------
+    t_s, w_e
+        Sample times (s from the event's start) and engine speed (rad/s).
+    event
+        ``"start"`` or ``"stop"``.
+    idle_speed_rad_s
+        Idle speed (rad/s).
+    ramp_time_s
+        End of the planned ramp (s from the event's start).
+    """
+    t = np.asarray(t_s, dtype=float)
+    w = np.asarray(w_e, dtype=float)
+    win = t >= max(t[-1] - hold_s + 1e-12, min(ramp_time_s, t[-1]))
+    w_win = w[win]
+    rpm = 60 / (2 * math.pi)
+    lo_w, hi_w, mean_w = float(np.min(w_win)), float(np.max(w_win)), float(np.mean(w_win))
+    seen = (f"engine speed {mean_w * rpm:.0f} rpm on average, {lo_w * rpm:.0f} to "
+            f"{hi_w * rpm:.0f} rpm, over the last {t[-1] - t[win][0]:.2f} s")
+    rest = STOP_REST * idle_speed_rad_s
+    if event == "start":
+        lo, hi = IDLE_BAND[0] * idle_speed_rad_s, IDLE_BAND[1] * idle_speed_rad_s
+        if lo <= mean_w <= hi and lo_w > rest:
+            return EventGoal(True)
+        return EventGoal(False, f"the engine did not reach and hold idle: {seen}; idle band "
+                                f"{lo * rpm:.0f}-{hi * rpm:.0f} rpm on average, never below "
+                                f"{rest * rpm:.0f} rpm")
+    if float(np.max(np.abs(w_win))) < rest:
+        return EventGoal(True)
+    return EventGoal(False, f"the engine did not come to rest: {seen}, rest below "
+                            f"{rest * rpm:.0f} rpm")
 
 
 def _electrical(p_mech: np.ndarray, eff: float) -> np.ndarray:
@@ -211,7 +288,8 @@ def event_metrics(t_s: np.ndarray, signals: Mapping[str, np.ndarray], *, event: 
         Sample times (s), uniform.
     signals
         At least ``a_x``, ``jerk``, ``w_e``, ``w_ref``, ``T_shaft``, ``P_mg1``, ``P_mg2``,
-        ``T_mg1``, ``T_mg2``, ``T1_limited``, ``T2_limited`` (SI units).
+        ``T_mg1``, ``T_mg2``, ``T1_limited``, ``T2_limited``, ``battery_limited`` (SI
+        units; the flags 0 or 1).
     event
         ``"start"`` or ``"stop"`` (how the duration is measured).
     idle_speed_rad_s
@@ -265,22 +343,28 @@ def event_metrics(t_s: np.ndarray, signals: Mapping[str, np.ndarray], *, event: 
         mg1_peak_torque_nm=float(np.max(np.abs(np.asarray(signals["T_mg1"])[win]))),
         mg2_peak_torque_nm=float(np.max(np.abs(np.asarray(signals["T_mg2"])[win]))),
         limited_fraction=float(np.mean(limited)),
+        battery_limited_fraction=float(np.mean(np.asarray(signals["battery_limited"])[win]
+                                               > 0.5)),
         engine_speed_error_rpm=float(np.max(np.abs(
             w_e - np.asarray(signals["w_ref"])[win])) * 60 / (2 * math.pi)),
     )
 
 
-def ocp_targets(robustness: Mapping[str, Mapping[str, EventMetrics]]) -> dict[str, Any]:
+def ocp_targets(robustness: Mapping[str, Mapping[str, EventMetrics]],
+                failures: Mapping[str, Mapping[str, str]] | None = None) -> dict[str, Any]:
     """Issue 5's targets for ``ocp_feedback`` against ``compensation_feedback`` on one event.
 
     ``robustness``: metrics by strategy and plant label (``nominal`` among them). On the
     nominal plant, peak |a_x| at most half of ``compensation_feedback``'s and at most
     0.15 m/s^2; on every perturbed plant, no worse than ``compensation_feedback`` and at most
-    0.25 m/s^2. Empty when either strategy is missing.
+    0.25 m/s^2. On a plant where ``ocp_feedback`` missed its event's goal (``failures``:
+    reason by strategy and plant label) the target is not met; ``failed_goal`` lists the
+    strategies that missed it there. Empty when either strategy is missing.
     """
     if "ocp_feedback" not in robustness or "compensation_feedback" not in robustness:
         return {}
     ref = robustness["compensation_feedback"]
+    failures = failures or {}
     out: dict[str, Any] = {}
     for label, m in robustness["ocp_feedback"].items():
         pk, rp = m.peak_abs_accel, ref[label].peak_abs_accel
@@ -290,6 +374,10 @@ def ocp_targets(robustness: Mapping[str, Mapping[str, EventMetrics]]) -> dict[st
         else:
             ok = pk <= rp and pk <= 0.25
             rule = "<= compensation_feedback and <= 0.25 m/s^2"
+        failed = [n for n in ("ocp_feedback", "compensation_feedback")
+                  if failures.get(n, {}).get(label)]
         out[label] = {"ocp_feedback": pk, "compensation_feedback": rp, "rule": rule,
-                      "met": bool(ok)}
+                      "met": bool(ok) and "ocp_feedback" not in failed}
+        if failed:
+            out[label]["failed_goal"] = failed
     return out

@@ -32,7 +32,16 @@ it keeps the engine on its profile when the plant differs from the model, and it
 (the crank-angle error) makes the stop end at the planned rest angle. Then the
 strategy adds the ripple compensation (Eqs. 19-20) and/or the transfer-path feedback
 (Eqs. 31-36), or replaces the references by its feedforward table. The command is limited to
-each motor's torque rate, torque and power envelope and speed limit at the measured speed.
+each motor's torque rate, torque and power envelope and speed limit at the measured speed, and
+then to the battery's power limit.
+
+Battery rule: ``|P_el,1 + P_el,2| <= P_bat`` with ``P_el = T w / efficiency`` motoring and ``T w
+efficiency`` generating (as ``battery_peak_power_w`` in :mod:`hevopt.metrics`), for the command
+at the measured speeds. Above it, both motors' commands are scaled by one factor ``P_bat /
+|P_el|``, as a DC-link power limit derates every consumer alike: exact (``P_el`` is positively
+homogeneous), the split between the motors kept (cranking and wheel torque cut in proportion),
+and always feasible, which scaling only the compensation and feedback is not (the references
+alone can exceed the limit). It may step faster than the rate limit (protective vs comfort).
 
 Simulation
 ----------
@@ -55,7 +64,7 @@ import casadi as ca
 import numpy as np
 
 from .errors import NoSolutionError
-from .metrics import EventMetrics, event_metrics
+from .metrics import EventMetrics, event_goal, event_metrics
 from .models.engine import ENGINE_PARAMS, engine_param_vector, engine_torque
 from .models.gearset import (
     gearset_inverse_dynamics,
@@ -263,6 +272,7 @@ CTRL_PARAMS = (
     "T1_max", "P1_max", "w1_max", "T2_max", "P2_max", "w2_max",  # envelopes (N m, W, rad/s)
     "dT1_max", "dT2_max",                         # torque change per period (N m)
     "Ts",                                         # sample time (s)
+    "eff1", "eff2", "P_bat",                      # motor efficiencies (-), battery limit (W)
 )
 """Order of the controller's parameter vector."""
 
@@ -271,9 +281,10 @@ CONTROLLER_LOG = (
     "T1_comp", "T2_comp",    # ripple compensation, Eqs. 19-20
     "T1_fb", "T2_fb",        # transfer-path feedback, Eqs. 31-36
     "T1_cmd", "T2_cmd",      # limited command (applied one period later)
-    "T1_limited", "T2_limited",  # 1 where the limits changed the command
+    "T1_limited", "T2_limited",  # 1 where the motor's limits changed the command
     "dT_model",              # the controller's engine ripple (N m)
     "T_steady_model",        # the controller's steady engine torque (N m)
+    "battery_limited",       # 1 where the battery's limit scaled the command
 )
 
 
@@ -281,7 +292,7 @@ CONTROLLER_LOG = (
 def event_controller(cylinders: int = 4) -> ca.Function:
     """One sample of the event controller.
 
-    ``(y[18], u_prev[2], integ, sched[6], cp) -> (u_cmd[2], integ_next, log[12])`` with ``y``
+    ``(y[18], u_prev[2], integ, sched[6], cp) -> (u_cmd[2], integ_next, log[13])`` with ``y``
     the plant's outputs (:data:`PLANT_OUTPUTS`; only measurable ones are used: crank angle and
     speed, carrier, differential and body speeds, motor speeds), ``u_prev`` the command in force,
     ``integ`` the speed loop's integral (rad), ``sched`` as :data:`SCHEDULE`, ``cp`` as
@@ -330,10 +341,16 @@ def event_controller(cylinders: int = 4) -> ca.Function:
     w_max = ca.vertcat(C["w1_max"], C["w2_max"])
     aw = ca.fabs(w_m)
     avail = ca.if_else(aw > w_max, 0.0, ca.fmin(T_max, P_max / ca.fmax(aw, 1e-9)))
-    u = ca.fmin(ca.fmax(rl, -avail), avail)
-    limited = ca.fabs(u - raw) > 1e-9
+    u_env = ca.fmin(ca.fmax(rl, -avail), avail)
+    limited = ca.fabs(u_env - raw) > 1e-9
+    # battery: one factor on both commands (see the module's docstring)
+    p1, p2 = u_env[0] * w_m[0], u_env[1] * w_m[1]
+    p_el = (ca.if_else(p1 > 0, p1 / C["eff1"], p1 * C["eff1"])
+            + ca.if_else(p2 > 0, p2 / C["eff2"], p2 * C["eff2"]))
+    k_bat = ca.fmin(1.0, C["P_bat"] / ca.fmax(ca.fabs(p_el), 1e-9))
+    u = k_bat * u_env
     log = ca.vertcat(base1, base2, comp1, comp2, fb1, fb2, u[0], u[1], limited[0], limited[1],
-                     dT, T_s)
+                     dT, T_s, k_bat < 1.0)
     return ca.Function("event_controller", [y, u_prev, integ, s, cp], [u, integ_next, log],
                        ["y", "u_prev", "integ", "sched", "cp"], ["u_cmd", "integ_next", "log"])
 
@@ -359,7 +376,8 @@ def controller_param_vector(v: VehicleParams, spec: EventSpec, strategy: Strateg
         T2_max=v.mg2.peak_torque_nm, P2_max=v.mg2.peak_power_w, w2_max=v.mg2.max_speed_rad_s,
         dT1_max=v.mg1.torque_rate_limit_nm_s * spec.control_period_s,
         dT2_max=v.mg2.torque_rate_limit_nm_s * spec.control_period_s,
-        Ts=spec.control_period_s)
+        Ts=spec.control_period_s, eff1=v.mg1.efficiency, eff2=v.mg2.efficiency,
+        P_bat=v.battery.power_limit_w)
     for name, val in zip(ENGINE_PARAMS, engine_param_vector(v.engine), strict=True):
         values[f"eng_{name}"] = float(val)
     return np.array([values[k] for k in CTRL_PARAMS], dtype=float)
@@ -578,7 +596,8 @@ class EventRun:
     event, strategy, perturbation
         What was simulated.
     status
-        ``"simulated"``.
+        ``"simulated"`` when the event reached its goal (:func:`hevopt.metrics.event_goal`:
+        start, idle reached and held; stop, the engine at rest), ``"failed"`` when not.
     t_s
         Sample times (s from the event's start).
     signals
@@ -588,6 +607,9 @@ class EventRun:
         :class:`hevopt.metrics.EventMetrics` over ``t >= 0``.
     stats
         Wall time (s), periods, substeps, real-time factor.
+    failure
+        Why the event missed its goal, with the share of time the motor and battery limits
+        bound; ``None`` when it reached it.
     """
 
     event: str
@@ -598,11 +620,17 @@ class EventRun:
     signals: Mapping[str, np.ndarray]
     metrics: EventMetrics
     stats: Mapping[str, Any] = field(default_factory=dict)
+    failure: str | None = None
+
+    @property
+    def failed(self) -> bool:
+        return self.status == "failed"
 
     def to_dict(self) -> dict[str, Any]:
         return {"event": self.event, "strategy": self.strategy.to_dict(),
                 "perturbation": self.perturbation.to_dict(), "status": self.status,
-                "metrics": self.metrics.to_dict(), "stats": dict(self.stats)}
+                "failure": self.failure, "metrics": self.metrics.to_dict(),
+                "stats": dict(self.stats)}
 
 
 def _sim_inputs(setup: EventSetup, strategy: Strategy, perturbation: PlantPerturbation
@@ -661,14 +689,23 @@ def _event_run(setup: EventSetup, strategy: Strategy, perturbation: PlantPerturb
     m = event_metrics(setup.t_s, signals, event=setup.spec.event,
                       idle_speed_rad_s=v.engine.idle_speed_rad_s,
                       efficiency=(v.mg1.efficiency, v.mg2.efficiency))
+    goal = event_goal(setup.t_s, signals["w_e"], event=setup.spec.event,
+                      idle_speed_rad_s=v.engine.idle_speed_rad_s,
+                      ramp_time_s=setup.spec.ramp_time_s)
+    failure = None
+    if not goal.reached:
+        failure = (f"{goal.reason} (motor limits bound {m.limited_fraction:.0%} of the time, "
+                   f"the battery's {m.battery_limited_fraction:.0%})")
     return EventRun(event=setup.spec.event, strategy=strategy, perturbation=perturbation,
-                    status="simulated", t_s=setup.t_s, signals=signals, metrics=m,
-                    stats=stats)
+                    status="simulated" if goal.reached else "failed", t_s=setup.t_s,
+                    signals=signals, metrics=m, stats=stats, failure=failure)
 
 
 def run_event(setup: EventSetup, strategy: Strategy,
               perturbation: PlantPerturbation = NOMINAL) -> EventRun:
     """Simulate ``setup`` under ``strategy`` on the (possibly perturbed) plant.
+
+    An event that misses its goal is returned with ``status = "failed"`` and the reason.
 
     Raises
     ------

@@ -13,6 +13,7 @@ import pytest
 from conftest import PROBLEMS
 from hevopt.cli import main
 from hevopt.errors import ProblemError
+from hevopt.metrics import IDLE_BAND, event_goal
 from hevopt.models.driveline import CHAIN_PARAMS, chain_model, chain_param_vector
 from hevopt.models.engine import engine_param_vector, engine_torque
 from hevopt.models.gearset import (
@@ -173,23 +174,26 @@ def test_uncontrolled_peaks_are_calibrated_to_the_paper(problem, nominal_runs):
 
 
 def test_events_reach_their_goal(nominal_runs, problem):
+    """The library's one goal rule (hevopt.metrics.event_goal, which the kinds use): start,
+    idle reached and held (the speed loop within 3 %, an OCP plan in its band above idle);
+    stop, at rest. The default battery limit never binds."""
     idle = problem.vehicle.engine.idle_speed_rad_s
-    for name, run in nominal_runs["start"].items():
-        m = run.metrics
-        assert m.duration_s is not None and m.duration_s < problem.spec.events["start"].duration_s
-        w_end = run.signals["w_e"][-200:]
-        if name.startswith("ocp"):  # the OCP's goal: idle or more, within its band above idle
-            band = OCPLimits().post_speed_band
-            assert w_end.min() > 0.97 * idle and w_end.max() < (1 + band) * idle, name
-        else:  # the speed loop holds idle
-            assert abs(w_end.mean() - idle) < 0.03 * idle, name
-        assert m.mg1_energy_j > 0  # MG1 cranks the engine
+    assert 1 + OCPLimits().post_speed_band == IDLE_BAND[1]  # the OCP's goal is the rule's
+    for ev, by in nominal_runs.items():
+        for name, run in by.items():
+            goal = event_goal(run.t_s, run.signals["w_e"], event=ev, idle_speed_rad_s=idle,
+                              ramp_time_s=problem.spec.events[ev].ramp_time_s)
+            assert goal.reached, (ev, name, goal.reason)
+            assert run.status == "simulated" and run.failure is None, (ev, name)
+            assert run.metrics.duration_s is not None, (ev, name)
+            assert run.metrics.battery_limited_fraction == 0.0, (ev, name)
+    for run in nominal_runs["start"].values():
+        assert run.metrics.duration_s < problem.spec.events["start"].duration_s
+        assert run.metrics.mg1_energy_j > 0  # MG1 cranks the engine
     for name, run in nominal_runs["stop"].items():
-        assert run.metrics.duration_s is not None, name
-        assert np.max(np.abs(run.signals["w_e"][-200:])) < 0.03 * idle
         # at rest the body feels no static leftover of the engine (speed loop: a pure
         # carrier torque)
-        assert np.max(np.abs(run.signals["a_x"][-100:])) < 0.05
+        assert np.max(np.abs(run.signals["a_x"][-100:])) < 0.05, name
 
 
 def test_steady_references_hold_the_wheel_torque(setups):

@@ -70,7 +70,7 @@ def _signals(t, a, w_e, P1, P2):
     z = np.zeros_like(t)
     return {"a_x": a, "jerk": np.gradient(a, t), "w_e": w_e, "w_ref": w_e, "T_shaft": z + 100,
             "P_mg1": P1, "P_mg2": P2, "T_mg1": z + 10, "T_mg2": z - 20, "T1_limited": z,
-            "T2_limited": z}
+            "T2_limited": (t > 0.9).astype(float), "battery_limited": (t > 0.75).astype(float)}
 
 
 def test_event_metrics_on_known_signals():
@@ -92,6 +92,9 @@ def test_event_metrics_on_known_signals():
     assert m.mg2_energy_j == pytest.approx(-1000 * 0.8 * window, rel=2e-3)  # generating less
     assert m.peak_shaft_torque == 100.0 and m.mg2_peak_torque_nm == 20.0
     assert 0 < m.vdv and 0 < m.rms_weighted_accel < m.rms_accel
+    assert m.limited_fraction == pytest.approx(0.1, abs=2e-3)  # of the window t >= 0
+    assert m.battery_limited_fraction == pytest.approx(0.25, abs=2e-3)
+    assert m.battery_peak_power_w == pytest.approx(1000 / 0.9 - 1000 * 0.8)
 
 
 def test_stop_duration_is_time_to_rest():
@@ -105,3 +108,11 @@ def test_stop_duration_is_time_to_rest():
     never = event_metrics(t, _signals(t, z, z + idle, z, z), event="stop",
                           idle_speed_rad_s=idle, efficiency=(0.9, 0.9))
     assert never.duration_s is None
+
+
+def test_every_metric_has_its_unit():
+    from dataclasses import fields
+
+    from hevopt.metrics import METRIC_UNITS, EventMetrics
+
+    assert {f.name for f in fields(EventMetrics)} == set(METRIC_UNITS)
