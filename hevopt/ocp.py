@@ -76,12 +76,8 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import hashlib
 import math
 import os
-import shutil
-import subprocess
-import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -93,8 +89,10 @@ import numpy as np
 
 from .config import Table
 from .errors import NoSolutionError, ProblemError
+from .jitcache import compile_functions
 from .lifted import LiftedDerivatives, Lifting
 from .plant import PLANT_OUTPUTS, PLANT_STATES, event_plant, event_plant_parts
+from .solvephases import OCPSolveError, solve_phases, total_iterations
 from .strategies import FeedforwardTable, Strategy, StrategyKind, parse_feedback_gain
 
 if TYPE_CHECKING:
@@ -298,8 +296,9 @@ class Transcription:
         Solver tolerance and iteration limit.
     jit
         Compile the stage functions to C with the system's C compiler (``gcc -O1``), cached
-        on disk by the hash of the generated code (:func:`_jit_compile`); without a compiler
-        (or with ``HEVOPT_JIT=0``) CasADi's virtual machine evaluates them.
+        on disk by the hash of the generated code, loaded only when the cache's manifest and
+        permissions vouch for them (:func:`hevopt.jitcache.compile_functions`); without a
+        compiler (or with ``HEVOPT_JIT=0``) CasADi's virtual machine evaluates them.
     """
 
     method: str = "multiple-shooting"
@@ -394,8 +393,8 @@ class _StageNLP:
         self.jit_info = "off"
         self.f_eval_fast = self.f_eval
         if jit:
-            fs, self.jit_info = _jit_compile([self.f_eval, self.f_grad, self.f_jac,
-                                              self.f_hess])
+            fs, self.jit_info = compile_functions([self.f_eval, self.f_grad, self.f_jac,
+                                                   self.f_hess])
             self.f_eval_fast, self.f_grad, self.f_jac, self.f_hess = fs
 
     @property
@@ -500,76 +499,6 @@ class _StageNLP:
             raise ValueError(f"unknown solver {solver!r}")
         self.constraint_function = ca.Function("g", [V, P], [g_fast])
         return ca.nlpsol("torque_ocp", solver, nlp, o)
-
-
-def jit_cache_dir() -> Path:
-    """Where compiled stage functions are kept: ``$HEVOPT_JIT_CACHE``, else
-    ``$XDG_CACHE_HOME/hevopt/jit`` (``~/.cache/hevopt/jit``)."""
-    env = os.environ.get("HEVOPT_JIT_CACHE")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "hevopt" / "jit"
-
-
-JIT_FLAGS = ("-O1",)
-"""C compiler flags of the stage functions (-O1: about 8x the virtual machine's speed; -O2
-compiles 40 % longer for no measurable gain)."""
-
-
-def _jit_compile(functions: list[ca.Function]) -> tuple[list[ca.Function], str]:
-    """Compile SX functions to a shared library each (in parallel), cached by code hash.
-
-    Returns the loaded functions and a note; on any failure the originals and the reason.
-    """
-    if os.environ.get("HEVOPT_JIT", "1") == "0":
-        return functions, "off (HEVOPT_JIT=0)"
-    cc = shutil.which("gcc") or shutil.which("cc")
-    if cc is None:
-        return functions, "off (no C compiler found)"
-    cache = jit_cache_dir()
-    try:
-        cache.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        return functions, f"off (cache folder not writable: {exc.strerror})"
-    jobs = []
-    libs = []
-    hits = 0
-    t0 = time.perf_counter()
-    tmpdir = tempfile.mkdtemp(prefix="hevopt_jit_")
-    try:
-        for f in functions:
-            cg = ca.CodeGenerator(f"hevopt_{f.name()}")
-            cg.add(f)
-            code = cg.dump()
-            key = hashlib.sha256((code + " ".join(JIT_FLAGS) + ca.__version__).encode()
-                                 ).hexdigest()[:24]
-            lib = cache / f"hevopt_{f.name()}_{key}.so"
-            libs.append(lib)
-            if lib.exists():
-                hits += 1
-                continue
-            src = Path(tmpdir) / f"{f.name()}.c"
-            src.write_text(code, encoding="utf-8")
-            out = Path(tmpdir) / f"{f.name()}.so"
-            proc = subprocess.Popen([cc, *JIT_FLAGS, "-shared", "-fPIC", "-o", str(out),
-                                     str(src), "-lm"], stdout=subprocess.DEVNULL,
-                                    stderr=subprocess.PIPE)
-            jobs.append((proc, out, lib))
-        for proc, out, lib in jobs:
-            _, err = proc.communicate()
-            if proc.returncode != 0:
-                return functions, "off (compilation failed: " + err.decode()[:200] + ")"
-            tmp = lib.with_name(f".{lib.name}.{os.getpid()}")
-            shutil.copyfile(out, tmp)
-            os.replace(tmp, lib)
-    finally:
-        shutil.rmtree(tmpdir, ignore_errors=True)
-    loaded = [ca.external(f.name(), str(lib)) for f, lib in zip(functions, libs, strict=True)]
-    wall = time.perf_counter() - t0
-    note = (f"compiled ({' '.join(JIT_FLAGS)}), {hits} of {len(functions)} from the cache "
-            f"{cache}, {wall:.2f} s")
-    return loaded, note
 
 
 # ---------------------------------------------------------------------------------------------
@@ -745,6 +674,35 @@ def _plant_data(setup: EventSetup, ocp: TorqueOCP | None = None) -> _Plant:
 _Y = {n: i for i, n in enumerate(PLANT_OUTPUTS)}
 
 
+def path_constraints(u: ca.SX, rate: ca.SX, y: ca.SX, pgd: Mapping[str, ca.SX], pl: _Plant
+                     ) -> ca.SX:
+    """The path constraints (:data:`CONSTRAINTS`, each scaled; bounds :func:`path_bounds`) at
+    an interval's start: commands ``u`` (N m) changing at ``rate`` (N m/s, ``(u - u_prev) /
+    h``), the plant's outputs ``y`` there, the global parameters ``pgd``.
+
+    The battery row is the mid point of the conservative upper and lower bounds of the
+    electrical power (:func:`_electrical_upper`); its bounds are tightened by the half-width.
+    """
+    w_mg = ca.vertcat(y[_Y["w_mg1"]], y[_Y["w_mg2"]])
+    p_bat = (_electrical_upper(y[_Y["P_mg1"]], pl.eff[0])
+             + _electrical_upper(y[_Y["P_mg2"]], pl.eff[1]))
+    b1 = (1 / pl.eff[0] - pl.eff[0]) / 2 * _EL_SMOOTH_W
+    b2 = (1 / pl.eff[1] - pl.eff[1]) / 2 * _EL_SMOOTH_W
+    return ca.vertcat(
+        rate / ca.DM(pl.rate),
+        u * w_mg / (ca.DM(pl.P_max) * (1 - pgd["margin"])),
+        (p_bat - 0.5 * (b1 + b2)) / pgd["P_bat"],
+        (y[_Y["T_shaft"]] - pgd["T_road"]) / pgd["band"],
+    )
+
+
+def path_bounds(pl: _Plant, P_bat: float) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bounds of :func:`path_constraints` for a battery limit ``P_bat`` (W)."""
+    bat = 1.0 - 0.5 * sum((1 / e - e) / 2 * _EL_SMOOTH_W for e in pl.eff) / P_bat
+    hi = np.array([1.0, 1.0, 1.0, 1.0, bat, 1.0])
+    return -hi, hi
+
+
 def _path_gain(y: ca.SX, path: RipplePath) -> ca.SX:
     """``|G(j n w_e)|`` ((m/s^2)/(N m)): the ripple path's gain at the firing frequency (``n``
     firings per crank revolution, the ripple's fundamental)."""
@@ -812,6 +770,29 @@ def _collocation_coefficients(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
             C[j, r] = dp(tau[r])
         B[j] = np.polyint(poly)(1.0)
     return C, D, B
+
+
+def global_params(ocp: TorqueOCP, setup: EventSetup, limits: OCPLimits | None = None,
+                  weights: OCPWeights | None = None) -> np.ndarray:
+    """The NLP's global parameters (:data:`_PG`) of ``ocp`` on ``setup``; ``limits`` and
+    ``weights`` override the OCP's."""
+    spec = setup.spec
+    lim = limits or ocp.limits
+    wt = weights or ocp.weights
+    P_bat = lim.battery_power_w or setup.vehicle.battery.power_limit_w
+    if ocp.event == "start":
+        f0, f1 = 0.0, 1.0
+        if ocp.ignition == "after-crank":
+            eT, t0 = 1.0, spec.fire_delay_s
+        else:
+            eT, t0 = 0.0, spec.ramp_time_s + spec.fire_delay_s
+    else:
+        f0, f1, eT, t0 = 1.0, 0.0, 0.0, 0.0
+    vals = dict(T_road=setup.T_road_nm, fire_f0=f0, fire_f1=f1, fire_eT=eT, fire_t0=t0,
+                fire_ramp=spec.fire_ramp_s, P_bat=P_bat, band=lim.wheel_torque_band_nm,
+                margin=lim.limit_margin, w_a=wt.accel, w_j=wt.jerk, w_r=wt.torque_rate,
+                w_e=wt.energy, w_rip=wt.ripple_robust, w_crk=wt.crank_robust)
+    return np.array([vals[k] for k in _PG], dtype=float)
 
 
 CASADI_OPENBLAS = Path(ca.__file__).parent / "libcasadi-tp-openblas.so.0"
@@ -938,20 +919,7 @@ class EventNLP:
         rate = (u - u_prev) / h
         quad = quad + pgd["w_r"] * h * ca.sumsqr(rate / R_REF)
         res += [ca.sqrt(2 * pgd["w_r"] * h) * rate[i] / R_REF for i in range(2)]
-        w_mg = ca.vertcat(y0[_Y["w_mg1"]], y0[_Y["w_mg2"]])
-        p_bat = (_electrical_upper(y0[_Y["P_mg1"]], pl.eff[0])
-                 + _electrical_upper(y0[_Y["P_mg2"]], pl.eff[1]))
-        b1 = (1 / pl.eff[0] - pl.eff[0]) / 2 * _EL_SMOOTH_W
-        b2 = (1 / pl.eff[1] - pl.eff[1]) / 2 * _EL_SMOOTH_W
-        c = ca.vertcat(
-            rate / ca.DM(pl.rate),
-            u * w_mg / (ca.DM(pl.P_max) * (1 - pgd["margin"])),
-            (p_bat - 0.5 * (b1 + b2)) / pgd["P_bat"],
-            (y0[_Y["T_shaft"]] - pgd["T_road"]) / pgd["band"],
-        )
-        # the battery row is the mid point of the conservative upper and lower bounds; its
-        # bounds are tightened by the half-width in _bounds()
-        c = ca.vertcat(c, coll)
+        c = ca.vertcat(path_constraints(u, rate, y0, pgd, pl), coll)
         return x_next / _XSCALE, c, quad, ca.vertcat(*res)
 
     def _term(self, x: ca.SX, pg: ca.SX) -> tuple[ca.SX, ca.SX]:
@@ -1039,23 +1007,7 @@ class EventNLP:
 
     def global_params(self, limits: OCPLimits | None = None,
                       weights: OCPWeights | None = None) -> np.ndarray:
-        ocp, spec, setup = self.ocp, self.setup.spec, self.setup
-        lim = limits or ocp.limits
-        wt = weights or ocp.weights
-        P_bat = lim.battery_power_w or setup.vehicle.battery.power_limit_w
-        if ocp.event == "start":
-            f0, f1 = 0.0, 1.0
-            if ocp.ignition == "after-crank":
-                eT, t0 = 1.0, spec.fire_delay_s
-            else:
-                eT, t0 = 0.0, spec.ramp_time_s + spec.fire_delay_s
-        else:
-            f0, f1, eT, t0 = 1.0, 0.0, 0.0, 0.0
-        vals = dict(T_road=setup.T_road_nm, fire_f0=f0, fire_f1=f1, fire_eT=eT, fire_t0=t0,
-                    fire_ramp=spec.fire_ramp_s, P_bat=P_bat, band=lim.wheel_torque_band_nm,
-                    margin=lim.limit_margin, w_a=wt.accel, w_j=wt.jerk, w_r=wt.torque_rate,
-                    w_e=wt.energy, w_rip=wt.ripple_robust, w_crk=wt.crank_robust)
-        return np.array([vals[k] for k in _PG], dtype=float)
+        return global_params(self.ocp, self.setup, limits, weights)
 
     def bounds(self, grid: Mapping[str, Any], crank: tuple[float, float], x0: np.ndarray,
                u0: np.ndarray | None, theta_rest: float | None,
@@ -1105,11 +1057,9 @@ class EventNLP:
         lbx_v = np.concatenate([lbx[:N].ravel(), lbx[N, :nx]])
         ubx_v = np.concatenate([ubx[:N].ravel(), ubx[N, :nx]])
         nc = self._stage_nlp.nc
-        b_bat = 0.5 * sum((1 / e - e) / 2 * _EL_SMOOTH_W for e in pl.eff)
-        P_bat = lim.battery_power_w or self.setup.vehicle.battery.power_limit_w
-        bat = 1.0 - b_bat / P_bat
-        lc = np.concatenate([-np.ones(4), [-bat], [-1.0], np.zeros(nc - 6)])
-        uc = np.concatenate([np.ones(4), [bat], [1.0], np.zeros(nc - 6)])
+        lo, hi = path_bounds(pl, lim.battery_power_w or self.setup.vehicle.battery.power_limit_w)
+        lc = np.concatenate([lo, np.zeros(nc - lo.size)])
+        uc = np.concatenate([hi, np.zeros(nc - hi.size)])
         lbg = np.concatenate([np.tile(np.concatenate([np.zeros(nx), lc]), N)])
         ubg = np.concatenate([np.tile(np.concatenate([np.zeros(nx), uc]), N)])
         return {"lbx": lbx_v, "ubx": ubx_v, "lbg": lbg, "ubg": ubg}
@@ -1323,8 +1273,9 @@ class OCPSolution:
     objective
         Optimal objective value (dimensionless, see the module docstring).
     iterations, build_time_s, solve_time_s, solver, N
-        Solver statistics: iterations of the final solve, NLP build and solve wall times (s;
-        the solve time adds the free-time solve and the polish), solver name, intervals.
+        Solver statistics: iterations (of the free-time solve and the polish together, each
+        apart in ``stats``), NLP build and solve wall times (s; the solve time also adds the
+        free-time solve and the polish), solver name, intervals.
     crank_time_s
         Cranking (start) or run-down (stop) time of the solution (s).
     t_s
@@ -1432,9 +1383,11 @@ def _solution(nlp: EventNLP, raw: Mapping[str, Any], grid: Mapping[str, Any], pg
     outs = _node_outputs(nlp, X, U, t, pg)
     states = {n: X[:, i] for i, n in enumerate(OCP_STATES)}
     controls = {"T_MG1_cmd": U[:, 0], "T_MG2_cmd": U[:, 1]}
+    phases = solve_phases(stats)
     return OCPSolution(
         ocp=nlp.ocp, transcription=nlp.tr, status=raw["status"], objective=raw["f"],
-        iterations=raw["iterations"], build_time_s=nlp.build_time_s, solve_time_s=total_solve,
+        iterations=total_iterations(phases) if phases else raw["iterations"],
+        build_time_s=nlp.build_time_s, solve_time_s=total_solve,
         solver=nlp.tr.solver, N=nlp.N, crank_time_s=T_c if not grid.get("free") else T_c,
         t_s=t, states=states, controls=controls, outputs=outs, stats=stats)
 
@@ -1461,11 +1414,16 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
     Raises
     ------
     NoSolutionError
-        When the solver fails (infeasible limits, iteration limit): with its status and the
-        constraints that bind.
+        When the steady point the OCP starts from already breaks a limit (before any build,
+        :mod:`hevopt.startlimits`), or the solver fails (infeasible limits, iteration limit):
+        with its status and the constraints that bind.
     """
-    nlp = nlp if nlp is not None else build_event_nlp(ocp, setup, tr)
+    from .startlimits import check_start_limits  # noqa: PLC0415 - it imports this module
+
     lim = limits or ocp.limits
+    # a steady start that breaks a limit has no solution: said at once, before a build
+    check_start_limits(ocp, setup, limits=lim, plant=None if nlp is None else nlp.plant)
+    nlp = nlp if nlp is not None else build_event_nlp(ocp, setup, tr)
     lo, hi = crank_time_s or ocp.crank_time_s
     free = hi > lo
     T_c0 = 0.5 * (lo + hi) if free else lo
@@ -1522,7 +1480,7 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
     stats["first_solve"] = {"status": raw["status"], "iterations": raw["iterations"],
                             "solve_time_s": raw["solve_time_s"], "objective": raw["f"]}
     if raw["status"] not in _OK:
-        _fail(nlp, raw, b, grid, pg, ocp, lim, free)
+        _fail(nlp, raw, b, grid, pg, ocp, lim, free, stats)
     if free:
         # polish: round T_c to the controller grid and solve there
         Xf, _ = nlp.unpack(raw["v"])
@@ -1552,7 +1510,7 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
         stats["polish"] = {"status": raw["status"], "iterations": raw["iterations"],
                            "solve_time_s": raw["solve_time_s"], "objective": raw["f"]}
         if raw["status"] not in _OK:
-            _fail(nlp, raw, b2, grid2, pg, ocp, lim, False)
+            _fail(nlp, raw, b2, grid2, pg, ocp, lim, False, stats)
         grid, b = grid2, b2
     grid = dict(grid, free=False)
     total = time.perf_counter() - t_start
@@ -1568,7 +1526,7 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
 
 def _fail(nlp: EventNLP, raw: Mapping[str, Any], bounds: Mapping[str, np.ndarray],
           grid: Mapping[str, Any], pg: np.ndarray, ocp: TorqueOCP, lim: OCPLimits,
-          free: bool) -> None:
+          free: bool, stats: Mapping[str, Any]) -> None:
     X, _ = nlp.unpack(raw["v"])
     rep = nlp.constraint_report(raw["v"], bounds, grid, pg, float(X[0, 13]))
     P_bat = lim.battery_power_w or nlp.setup.vehicle.battery.power_limit_w
@@ -1593,7 +1551,8 @@ def _fail(nlp: EventNLP, raw: Mapping[str, Any], bounds: Mapping[str, np.ndarray
     else:
         head = (f"the solver stopped before finding a {ocp.event} torque trajectory that can "
                 f"{goal} under the limits ({limits})")
-    raise NoSolutionError(f"{head}; binding: {binding}", solver_status=raw["status"])
+    raise OCPSolveError(f"{head}; binding: {binding}", solver_status=raw["status"],
+                        phases=solve_phases(stats))
 
 
 def _fmt_crank(c: tuple[float, float]) -> str:

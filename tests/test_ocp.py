@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import pickle
 import sys
 from dataclasses import replace
 
@@ -206,6 +207,12 @@ def test_infeasible_is_detected_in_python(small_start):
         solve_event_ocp(problem.spec.ocp, setup, problem.spec.transcription, nlp=nlp,
                         limits=OCPLimits(battery_power_w=4000.0))
     assert exc.value.solver_status is not None
+    # the iterations it spent go with it (a sweep point's count them), through a pickle too
+    (first,) = exc.value.phases
+    assert first["phase"] == "first solve" and first["iterations"] > 0
+    back = pickle.loads(pickle.dumps(exc.value))
+    assert (str(back), back.solver_status, back.phases) == (
+        str(exc.value), exc.value.solver_status, exc.value.phases)
 
 
 def test_cli_writes_outputs_and_quiet_silences_progress(tmp_path, capsys):
@@ -560,3 +567,39 @@ def test_a_sweep_point_below_the_free_time_plan_is_reported(tmp_path, capsys):
         assert note is None and "local optimum" not in out
     # 0.12 s is outside the bounds: never the better plan
     assert note is None or note["crank_time_s"] >= 0.15
+
+
+def test_the_summary_and_result_count_the_iterations_of_every_phase(tmp_path, capsys,
+                                                                   monkeypatch):
+    """First solve, polish and sweep (its points here and in a second process) each with
+    their iterations, status and wall time; ``ocp.iterations`` is their total, and so is the
+    summary's count."""
+    monkeypatch.setenv("HEVOPT_WORKERS", "1")
+    path = _write(tmp_path, crank="[0.15, 0.25]",
+                  extra_ocp='ignition = "after-crank"\n[pareto]\ncrank_time_s = [0.15, 0.2]')
+    out = tmp_path / "out"
+    assert main(["solve", str(path), "--out", str(out), "--no-figures"]) == 0
+    text = capsys.readouterr().out
+    o = json.loads((out / "result.json").read_text())["ocp"]
+    st = o["stats"]
+    assert [p["phase"] for p in o["phases"]] == ["first solve", "polish", "sweep"]
+    first, polish, sweep = o["phases"]
+    for p, s in ((first, st["first_solve"]), (polish, st["polish"])):
+        assert (p["iterations"], p["status"]) == (s["iterations"], s["status"])
+        assert p["wall_time_s"] == s["solve_time_s"] > 0
+    assert first["iterations"] > polish["iterations"] >= 1
+    rows = {r["crank_time_s"]: r for r in json.loads((out / "result.json").read_text())["pareto"]}
+    assert {p["where"] for p in sweep["points"]} == {"here", "second process"}
+    for p in sweep["points"]:
+        assert p["iterations"] >= rows[p["crank_time_s"]]["iterations"] > 0
+        assert p["wall_time_s"] > 0 and p["status"] == rows[p["crank_time_s"]]["status"]
+    assert sweep["iterations"] == sum(p["iterations"] for p in sweep["points"])
+    assert sweep["status"] == "2 of 2 points solved"
+    assert o["iterations"] == first["iterations"] + polish["iterations"] + sweep["iterations"]
+    lines = text.splitlines()
+    k = next(i for i, ln in enumerate(lines) if ln.startswith("  OCP: "))
+    line = lines[k + 1]  # the summary's, after its OCP line
+    assert f"{o['iterations']} iterations in all" in line
+    for p in o["phases"]:
+        assert f"{p['phase']} {p['iterations']} (" in line
+    assert "1 in a second process" in line

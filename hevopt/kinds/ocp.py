@@ -32,8 +32,10 @@ Tables::
     [pareto]
     crank_time_s = [0.3, 0.4, 0.6, 0.8]   # optional sweep (given cranking times)
 
-Outputs: ``result.json`` (``ocp.*``, ``events.<event>.<strategy>.<metric>``, ``robustness``,
-``pareto``, ``resimulation``), ``trajectory.csv`` + ``trajectory.json`` (the lookup table of
+Outputs: ``result.json`` (``ocp.*``: ``ocp.iterations`` counts every solver run, ``ocp.phases``
+each phase (first solve, polish, sweep) with its iterations, status and wall time, see
+:mod:`hevopt.solvephases`; ``events.<event>.<strategy>.<metric>``, ``robustness``, ``pareto``,
+``resimulation``), ``trajectory.csv`` + ``trajectory.json`` (the lookup table of
 :func:`hevopt.ocp.write_lookup_table`), ``timeseries.npz`` and figures.
 """
 
@@ -65,8 +67,10 @@ from ..ocp import (
     write_lookup_table,
 )
 from ..problem import Problem, ProblemContext
-from ..results import atomic_write, save_figure, write_json
+from ..results import atomic_write
 from ..simulate import EVENTS, EventRun, EventSetup, EventSpec, PlantPerturbation
+from ..solvephases import attempt_phases, describe, solve_phases, sweep_phase, total_iterations
+from ..startlimits import check_start_limits
 from ..strategies import Strategy, known_strategies, parse_feedback_gain, strategy_kind
 from ..sweep import SweepWorker, solve_points, sweep_workers
 from .event import _event_spec, _fmt, _perturbations, parse_settings
@@ -147,8 +151,7 @@ def parse(t: Table, ctx: ProblemContext) -> OCPProblemSpec:
     cruise, ctrl, substeps = parse_settings(t)
     et = t.table(event, None)
     if et is None:
-        raise t.error(event, "<missing>", f"a table [{event}] describing the {event} event is "
-                      "needed")
+        raise t.missing(event, f"a table [{event}] describing the {event} event is needed")
     spec = _event_spec(et, event, cruise, ctrl, substeps)
     other = "stop" if event == "start" else "start"
     if t.has(other):
@@ -199,6 +202,9 @@ class OCPResult:
         nominal plant, MG1 and battery peak power, binding constraints.
     resimulation
         The optimal torques re-simulated with CVODES.
+    phases
+        The solver runs behind the result (:mod:`hevopt.solvephases`): first solve, polish
+        (a free cranking time) and the sweep, each with its iterations, status and wall time.
     """
 
     problem: Problem
@@ -210,6 +216,12 @@ class OCPResult:
     resimulation: Resimulation | None
     setup: Any = None
     stats: Mapping[str, Any] = field(default_factory=dict)
+    phases: tuple[Mapping[str, Any], ...] = ()
+
+    @property
+    def iterations(self) -> int:
+        """Solver iterations of every phase together."""
+        return total_iterations(self.phases) if self.phases else self.solution.iterations
 
     @property
     def event(self) -> str:
@@ -218,8 +230,9 @@ class OCPResult:
     def to_dict(self) -> dict[str, Any]:
         sol = self.solution
         ev = self.event
-        ocp = {"status": sol.status, "objective": sol.objective, "iterations": sol.iterations,
-               "build_time_s": sol.build_time_s, "solve_time_s": sol.solve_time_s,
+        ocp = {"status": sol.status, "objective": sol.objective, "iterations": self.iterations,
+               "phases": [dict(p) for p in self.phases], "build_time_s": sol.build_time_s,
+               "solve_time_s": sol.solve_time_s,
                "solver": sol.solver, "N": sol.N, "crank_time_s": sol.crank_time_s,
                "transcription": sol.transcription, "problem": sol.ocp.to_dict(),
                "stats": dict(sol.stats)}
@@ -267,6 +280,9 @@ def solve(problem: Problem, *, progress: bool = False) -> OCPResult:
     spec: OCPProblemSpec = problem.spec
     t0 = time.perf_counter()
     plan = event_setup(spec.event, problem.vehicle)
+    # limits the steady start already breaks: exit 3 at once, before the feedback's tuning
+    # and the NLP's build
+    check_start_limits(spec.ocp, plan)
     spec = replace(spec, ocp=spec.planned_ocp())
     nlp = build_event_nlp(spec.ocp, plan, spec.transcription)
     if progress:
@@ -278,8 +294,8 @@ def solve(problem: Problem, *, progress: bool = False) -> OCPResult:
     try:
         sol = solve_event_ocp(spec.ocp, plan, spec.transcription, nlp=nlp, progress=progress)
         if progress:
-            print(f"  solved: {sol.status}, objective {sol.objective:.6g}, {sol.iterations} "
-                  f"iterations, {sol.solve_time_s:.2f} s; cranking time {sol.crank_time_s:.3f} s",
+            print(f"  solved: {sol.status}, objective {sol.objective:.6g}, "
+                  f"{describe(solve_phases(sol.stats))}; cranking time {sol.crank_time_s:.3f} s",
                   flush=True)
         setup = _eval_setup(plan, sol)
         runs: dict[str, EventRun] = {}
@@ -297,9 +313,11 @@ def solve(problem: Problem, *, progress: bool = False) -> OCPResult:
         resim = resimulate(sol, nlp)
         solved = _finish_sweep(spec, plan, nlp, sweep, progress)
         pareto: list[dict[str, Any]] = []
+        points: list[dict[str, Any]] = []
         for T in spec.pareto_crank_times_s:
             row: dict[str, Any] = {"crank_time_s": T}
-            s = sol if T in sweep.same else solved[T]
+            s, where = (sol, "main solve") if T in sweep.same else solved[T]
+            spent = attempt_phases(s)
             if isinstance(s, NoSolutionError) and not (
                     s.solver_status and "Infeasible" in s.solver_status):
                 # the compensation strategy's warm start was not good enough: start again from
@@ -310,6 +328,14 @@ def solve(problem: Problem, *, progress: bool = False) -> OCPResult:
                                         crank_time_s=(T, T), warm=sol)
                 except NoSolutionError as exc:
                     s = exc
+                spent += attempt_phases(s)
+                where = "here" if where == "here" else f"{where}, then here"
+            points.append({"crank_time_s": T, "where": where,
+                           "status": "no solution" if isinstance(s, NoSolutionError)
+                           else s.status, "iterations": total_iterations(spent),
+                           "wall_time_s": sum(p["wall_time_s"] for p in spent),
+                           "attempts": 1 if where == "main solve" else len(
+                               [p for p in spent if p["phase"] == "first solve"])})
             if isinstance(s, NoSolutionError):
                 row.update(status="no solution", message=str(s), solver_status=s.solver_status)
                 pareto.append(row)
@@ -337,9 +363,12 @@ def solve(problem: Problem, *, progress: bool = False) -> OCPResult:
     below = _sweep_below_plan(spec, sol, pareto)
     if below is not None:
         stats["sweep_below_plan"] = below
+    phases = solve_phases(sol.stats)
+    if points:
+        phases.append(sweep_phase(points))
     return OCPResult(problem=problem, status="solved", solution=sol, runs=runs,
                      robustness=robustness, pareto=tuple(pareto), resimulation=resim,
-                     setup=setup, stats=stats)
+                     setup=setup, stats=stats, phases=tuple(phases))
 
 
 def _sweep_below_plan(spec: OCPProblemSpec, sol: OCPSolution, pareto: list[dict[str, Any]]
@@ -394,15 +423,16 @@ def _start_sweep(spec: OCPProblemSpec, plan: EventSetup) -> _Sweep:
 
 
 def _finish_sweep(spec: OCPProblemSpec, plan: EventSetup, nlp: Any, sweep: _Sweep,
-                  progress: bool) -> dict[float, OCPSolution | NoSolutionError]:
-    """The sweep's solutions (or why there is none): this process's share, then the child's."""
-    out: dict[float, OCPSolution | NoSolutionError] = {}
+                  progress: bool) -> dict[float, tuple[OCPSolution | NoSolutionError, str]]:
+    """The sweep's solutions (or why there is none) and where each was solved (``"here"``,
+    ``"second process"``): this process's share, then the child's."""
+    out: dict[float, tuple[OCPSolution | NoSolutionError, str]] = {}
 
-    def take(rows: list[dict[str, Any]]) -> None:
+    def take(rows: list[dict[str, Any]], where: str) -> None:
         for r in rows:
-            out[r["T"]] = r["solution"] if "solution" in r else r["error"]
+            out[r["T"]] = (r["solution"] if "solution" in r else r["error"], where)
 
-    take(solve_points(spec.ocp, plan, spec.transcription, sweep.local, nlp=nlp))
+    take(solve_points(spec.ocp, plan, spec.transcription, sweep.local, nlp=nlp), "here")
     if sweep.worker is not None:
         if progress:
             n = len(sweep.worker.times)
@@ -413,8 +443,10 @@ def _finish_sweep(spec: OCPProblemSpec, plan: EventSetup, nlp: Any, sweep: _Swee
             if progress:
                 print(f"  the second process failed ({sweep.worker.error}); solving here",
                       flush=True)
-            rows = solve_points(spec.ocp, plan, spec.transcription, sweep.worker.times, nlp=nlp)
-        take(rows)
+            take(solve_points(spec.ocp, plan, spec.transcription, sweep.worker.times, nlp=nlp),
+                 "here")
+        else:
+            take(rows, "second process")
     return out
 
 
@@ -441,34 +473,39 @@ def write_timeseries(result: OCPResult, path: Path) -> Path:
 
 
 def write_outputs(result: OCPResult, out: Path, *, figures: bool = True) -> list[Path]:
-    out = Path(out)
-    written = [write_json(out / "result.json", result)]
-    written += write_lookup_table(result.solution, result.setup, out / "trajectory.csv",
-                                  out / "trajectory.json")
-    written.append(write_timeseries(result, out / "timeseries.npz"))
-    if figures:
-        from ..plots.ocp import (
-            limits_figure,
-            pareto_figure,
-            strategies_figure,
-            torques_figure,
-        )
+    """``result.json``, the lookup table, ``timeseries.npz`` and the figures, as one set
+    (:class:`hevopt.outputs.OutputSet`)."""
+    from ..outputs import OutputSet
 
-        written.append(save_figure(torques_figure(result), out / "ocp_torques.png"))
-        written.append(save_figure(limits_figure(result), out / "ocp_limits.png"))
-        written.append(save_figure(strategies_figure(result), out / "ocp_strategies.png"))
-        if result.pareto:
-            written.append(save_figure(pareto_figure(result), out / "ocp_pareto.png"))
-    return written
+    with OutputSet(out) as s:
+        s.result(result)
+        write_lookup_table(result.solution, result.setup, s.path("trajectory.csv"),
+                           s.path("trajectory.json"))
+        write_timeseries(result, s.path("timeseries.npz"))
+        if figures:
+            from ..plots.ocp import (
+                limits_figure,
+                pareto_figure,
+                strategies_figure,
+                torques_figure,
+            )
+
+            s.figure("ocp_torques.png", torques_figure(result))
+            s.figure("ocp_limits.png", limits_figure(result))
+            s.figure("ocp_strategies.png", strategies_figure(result))
+            if result.pareto:
+                s.figure("ocp_pareto.png", pareto_figure(result))
+    return s.written
 
 
 def summary(result: OCPResult) -> str:
     """Solver statistics, the strategies' metrics, the robustness table, the Pareto table."""
     s = result.solution
     lines = [f"{result.problem.name}: torque-ocp ({s.ocp.event}), {result.status}",
-             f"  OCP: {s.status}, objective {s.objective:.6g}, {s.iterations} iterations, "
-             f"{s.solver}, N = {s.N}, build {s.build_time_s:.2f} s, solve {s.solve_time_s:.2f} s,"
-             f" cranking time {s.crank_time_s:.3f} s"]
+             f"  OCP: {s.status}, objective {s.objective:.6g}, {s.solver}, N = {s.N}, build "
+             f"{s.build_time_s:.2f} s, solve {s.solve_time_s:.2f} s, cranking time "
+             f"{s.crank_time_s:.3f} s",
+             f"  {describe(result.phases or solve_phases(s.stats))}"]
     if "free_crank_time_s" in s.stats:
         lines.append(f"  free cranking time {s.stats['free_crank_time_s']:.4f} s, "
                      f"rounded to the controller grid and polished")
