@@ -49,27 +49,63 @@ def _fail(exc: BaseException) -> int:
     return status
 
 
+def _on_sigterm(signum: int, frame: object) -> None:
+    """End the sweep's child process and delete the staged outputs, then die of SIGTERM.
+
+    Python runs this between bytecodes of the main thread, and also within a CasADi solve
+    (its IPOPT iterations check for signals). The child would die with this process anyway
+    (``PR_SET_PDEATHSIG``, see :mod:`hevopt.sweep`), and a run killed outright leaves staged
+    outputs that the next run deletes; this just leaves nothing behind now.
+    """
+    import os
+    import signal
+
+    for name in ("hevopt.sweep", "hevopt.outputs"):
+        mod = sys.modules.get(name)
+        if mod is not None:
+            mod.abandon_all()
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    os.kill(os.getpid(), signal.SIGTERM)
+
+
 def _solve(args: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    before = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
+    try:
+        return _solve_locked(args)
+    finally:
+        if main_thread:  # None: a handler not set from Python; put the default back
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if before is None else before)
+
+
+def _solve_locked(args: argparse.Namespace) -> int:
+    from .outputs import default_out, reserve
     from .problem import kind_module, load_problem
 
     problem = load_problem(args.problem)
     mod = kind_module(problem.kind)
-    result = mod.solve(problem, progress=not args.quiet)
-    out = args.out if args.out is not None else Path("results") / problem.name
-    written = mod.write_outputs(result, out, figures=not args.no_figures)
+    out = args.out if args.out is not None else default_out(problem.name, problem.file)
+    with reserve(out) as folder:  # checked and locked before solving (a minute, for an OCP)
+        result = mod.solve(problem, progress=not args.quiet)
+        written = mod.write_outputs(result, out, figures=not args.no_figures)
     if not args.quiet:
         print(mod.summary(result))
         print("wrote: " + ", ".join(str(p) for p in written))
+        if folder.removed:
+            print(f"removed from {out} (an earlier run's, not written by this one): "
+                  + ", ".join(folder.removed))
     return 0
 
 
 def _validate(args: argparse.Namespace) -> int:
     path: Path = args.file
     if path.suffix == ".toml":
-        from .problem import load_problem
+        from .problem import validate_input
 
-        problem = load_problem(path)
-        print(f"{path}: valid {problem.kind} problem '{problem.name}'")
+        print(validate_input(path))  # a problem with all it includes, or a vehicle file
         return 0
     from .gains import validate_file
 

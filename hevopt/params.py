@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from .config import Table, read_toml
+from .config import Table, parse_with_suggestions, read_toml
 
 __all__ = [
     "BatteryParams",
@@ -27,12 +27,16 @@ __all__ = [
     "TwoMassParams",
     "VehicleParams",
     "RPM",
+    "VEHICLE_TABLES",
     "load_vehicle",
     "parse_vehicle",
 ]
 
 RPM = 2.0 * math.pi / 60.0
 """One revolution per minute in rad/s."""
+
+VEHICLE_TABLES = ("gear_set", "inertia", "compliance", "engine", "mg1", "mg2", "battery")
+"""The tables of a vehicle file (which has no top-level ``kind``)."""
 
 
 @dataclass(frozen=True)
@@ -332,7 +336,12 @@ def _motor(t: Table) -> MotorParams:
 
 
 def parse_vehicle(data: dict[str, Any], file: str | Path) -> VehicleParams:
-    """Validate a parsed vehicle table into :class:`VehicleParams`."""
+    """Validate a parsed vehicle table into :class:`VehicleParams` (a misspelt key is reported
+    as unknown, with a suggestion: :func:`hevopt.config.parse_with_suggestions`)."""
+    return parse_with_suggestions(data, lambda d: _parse_vehicle(d, file))
+
+
+def _parse_vehicle(data: dict[str, Any], file: str | Path) -> VehicleParams:
     t = Table(data, file)
     name = t.string("name", Path(file).stem)
     gs = t.table("gear_set")

@@ -13,16 +13,19 @@ kinds to modules by name, so the CLI imports only the module it needs.
 from __future__ import annotations
 
 import importlib
+import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-from .config import Table, read_toml
+from .config import MissingKeyError, Table, check_path, parse_with_suggestions, read_toml, recording_reads
 from .errors import ProblemError
-from .params import VehicleParams, load_vehicle
+from .params import VEHICLE_TABLES, VehicleParams, load_vehicle, parse_vehicle
 
-__all__ = ["KINDS", "Problem", "ProblemContext", "is_problem_file", "kind_module", "load_problem"]
+__all__ = ["KINDS", "Problem", "ProblemContext", "is_problem_file", "kind_module", "load_problem",
+           "validate_input"]
 
 KINDS: dict[str, str] = {
     "analysis": "hevopt.kinds.analysis",
@@ -47,11 +50,26 @@ class ProblemContext:
         return self.file.parent
 
     def resolve(self, t: Table, key: str, value: str) -> Path:
-        """A path given in the file, relative to the file; it must exist."""
-        p = (self.base_dir / value).resolve()
-        if not p.is_file():
-            raise t.error(key, value, f"no such file (looked for {p.name} beside the problem file)")
-        return p
+        """A path given in the file, relative to the file; it must be a regular file."""
+        p = _include(t, key, value, self.base_dir,
+                     "no such file (looked for it beside the problem file)")
+        return p.resolve()
+
+
+def _include(t: Table, key: str, value: str, base: Path, absent: str) -> Path:
+    """``base / value`` for the included file named at ``key``, which must exist and be a
+    regular file; ``absent`` says what is allowed when it does not exist. (The reader checks
+    the type again on the open file: this check gives the message the including key.)"""
+    check_path(t.file, t.key(key), value)
+    p = base / value
+    try:
+        info = p.stat()
+    except OSError:
+        raise t.error(key, value, absent) from None
+    if not stat.S_ISREG(info.st_mode):
+        raise t.error(key, value, "a regular file is expected (not a folder, device, FIFO or "
+                                  "socket)")
+    return p
 
 
 @dataclass(frozen=True)
@@ -102,7 +120,8 @@ def is_problem_file(path: str | Path) -> bool:
 
 
 def load_problem(path: str | Path) -> Problem:
-    """Read and validate a problem file and the vehicle it includes.
+    """Read and validate a problem file and the files it includes (the vehicle; the tuning
+    problems and gains files its kind names, each validated in full).
 
     Raises
     ------
@@ -110,15 +129,61 @@ def load_problem(path: str | Path) -> Problem:
         With the file, the key, the value and what is allowed.
     """
     file = Path(path)
-    t = Table(read_toml(file), file)
+    return parse_with_suggestions(read_toml(file), lambda data: _parse_problem(data, file))
+
+
+def validate_input(path: str | Path) -> str:
+    """Validate a problem file with all it includes, or a vehicle file: ``hevopt validate``.
+
+    Returns
+    -------
+    str
+        The line to print: what the file is and the files checked with it.
+
+    Raises
+    ------
+    ProblemError
+        As :func:`load_problem`, or for a TOML file that is neither a problem nor a vehicle.
+    """
+    file = Path(path)
+    with recording_reads() as files:
+        data = read_toml(file)
+        if "kind" not in data and any(k in data for k in VEHICLE_TABLES):
+            vehicle = parse_vehicle(data, file)
+            line = f"{file}: valid vehicle file '{vehicle.name}'"
+        else:
+            try:
+                problem = parse_with_suggestions(data, lambda d: _parse_problem(d, file))
+            except MissingKeyError as exc:
+                if exc.name != "kind" or exc.table.prefix:
+                    raise
+                raise ProblemError(file, "kind", "<missing>",
+                                   "a problem file has a top-level kind (" + ", ".join(KINDS)
+                                   + "); a vehicle file has tables " + ", ".join(
+                                       f"[{k}]" for k in VEHICLE_TABLES)) from None
+            line = f"{file}: valid {problem.kind} problem '{problem.name}'"
+    included = [_shown(f, file.parent) for f in files if f != file]
+    return line + (f" (checked with {', '.join(dict.fromkeys(included))})" if included else "")
+
+
+def _shown(p: Path, base: Path) -> str:
+    try:
+        return os.path.relpath(p, base)
+    except ValueError:  # another drive
+        return str(p)
+
+
+def _parse_problem(data: dict[str, Any], file: Path) -> Problem:
+    t = Table(data, file)
     kind = t.string("kind", choices=KINDS)
     name = t.string("name", file.stem)
+    from .outputs import output_slug
+
+    output_slug(name, file)  # it names results/<slug>/: a name that cannot is bad input
     description = t.string("description", "")
-    vref = t.string("vehicle")
-    vpath = (file.parent / vref)
-    if not vpath.is_file():
-        raise t.error("vehicle", vref, "a vehicle file relative to the problem file is expected; "
-                      "none is there")
+    vref = t.path("vehicle")
+    vpath = _include(t, "vehicle", vref, file.parent, "a vehicle file relative to the problem "
+                     "file is expected; none is there")
     vehicle = load_vehicle(vpath)
     ctx = ProblemContext(file=file, kind=kind, vehicle=vehicle)
     spec = kind_module(kind).parse(t, ctx)

@@ -228,11 +228,14 @@ def parse_feedback_gain(t: Table | None, ctx: ProblemContext, name: str) -> Feed
     t.done()
     if given[0] == "tuning":
         from .config import read_toml
+        from .errors import _short
+        from .problem import load_problem
 
-        kind = read_toml(path).get("kind")
+        kind = read_toml(path).get("kind")  # first: a comparison naming itself is no cycle
         if kind != "gain-tuning":
             raise t.error("tuning", rel, f"a gain-tuning problem is expected (its kind is "
-                                         f"{kind!r})")
+                                         f"{_short(kind)})")
+        load_problem(path)  # in full, with its vehicle: its errors show now, not after a long run
         return FeedbackOptions(gain_f=None, source=f"gain-tuning problem {rel}", tuning=path)
     from .gains import load_gains
 

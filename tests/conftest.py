@@ -10,6 +10,9 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 import pytest  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
+# Compiled OCP functions go to a cache of the checkout's, never to the user's home; it is kept
+# between runs of the suite (the first compile takes seconds).
+os.environ["HEVOPT_JIT_CACHE"] = str(ROOT / ".pytest_cache" / "hevopt-jit")
 PROBLEMS = ROOT / "problems"
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 import string
 from pathlib import Path
@@ -93,7 +94,16 @@ def test_existing_output_not_overwritten_on_bad_input(tmp_path, capsys):
 
 # --- property-based: malformed and random problem files -----------------------------------
 
+hostile_value = st.sampled_from([
+    "1" * 400, "-" + "9" * 400, "1" * 5000, "0x" + "f" * 3000, "1e400", "-1e400", "1e308",
+    "[1, " + "2" * 400 + "]", "[0, 1e308]", "[" * 50 + "]" * 50, "[" * 3000 + "]" * 3000,
+    "{a = " * 30 + "1" + "}" * 30, '"' + "x" * 20_000 + '"', '"a\\u0000b"', '"a\\nb"',
+    "[" + ", ".join(["1.0"] * 1001) + "]", '["' + "y" * 300 + '"]', '"' + "../" * 2000 + '"',
+])
+"""Values that overflow, nest deep or run long (hardening issue, item 13)."""
+
 toml_scalar = st.one_of(
+    hostile_value,
     st.integers(-10**6, 10**6).map(str),
     st.floats(allow_nan=True, allow_infinity=True).map(
         lambda x: "nan" if x != x else ("inf" if x == float("inf") else
@@ -146,9 +156,8 @@ def test_random_problem_files_never_traceback(tmp_path_factory, capsys, text):
 @given(key=st.sampled_from(["J_S1", "J_e", "k_Ti", "c_Ds", "mass_kg", "Z_R", "bore_m",
                             "peak_power_w", "power_limit_w"]), value=toml_scalar)
 def test_random_vehicle_values_never_traceback(tmp_path_factory, capsys, key, value):
-    import re
-
-    veh = re.sub(rf"^{key} = [^#\n]*", f"{key} = {value} ", VEHICLE, count=1, flags=re.M)
+    veh = re.sub(rf"^{key} = [^#\n]*", lambda _: f"{key} = {value} ", VEHICLE, count=1,
+                 flags=re.M)
     tmp = tmp_path_factory.mktemp("v")
     status, out = _run(tmp, BASE + "[feedback]\nf = 10.0\n", veh)
     err = capsys.readouterr().err
@@ -158,3 +167,64 @@ def test_random_vehicle_values_never_traceback(tmp_path_factory, capsys, key, va
     if status in (2, 3):
         _one_line_error(err, [])
         assert not out.exists()
+
+
+# --- property-based: one key of a valid catalogue problem edited --------------------------
+
+CATALOGUE = {p.name: p.read_text() for p in sorted(PROBLEMS.glob("*.toml"))}
+PROBLEM_NAMES = sorted(n for n, text in CATALOGUE.items() if re.search(r"^kind = ", text, re.M))
+KEY_LINE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)[ \t]*=[ \t]*(.*)$")
+
+
+@st.composite
+def edited_problems(draw):
+    """``(action, name, text, old key, new key)``: a catalogue problem with one key's value
+    replaced, a key inserted into one of its tables, or one key misspelt."""
+    name = draw(st.sampled_from(PROBLEM_NAMES))
+    lines = CATALOGUE[name].splitlines()
+    at_keys = [i for i, ln in enumerate(lines) if KEY_LINE.match(ln)]
+    action = draw(st.sampled_from(["replace", "insert", "misspell"]))
+    old = new = ""
+    if action == "replace":
+        i = draw(st.sampled_from(at_keys))
+        old = new = KEY_LINE.match(lines[i]).group(1)
+        lines[i] = f"{old} = {draw(toml_scalar)}"
+    elif action == "insert":
+        heads = [-1] + [i for i, ln in enumerate(lines) if ln.startswith("[")]
+        i = draw(st.sampled_from(heads))
+        new = draw(st.sampled_from(["f", "zzz", "kind", "name", "vehicle", "tuning", "gains",
+                                    "sweep", "N", "points", "scale", "event", "start"]))
+        lines.insert(i + 1, f"{new} = {draw(toml_scalar)}")
+    else:
+        i = draw(st.sampled_from(at_keys))
+        m = KEY_LINE.match(lines[i])
+        old = m.group(1)
+        j = draw(st.integers(0, len(old) - 1))
+        new = old[:j] + old[j + 1:] if len(old) > 2 else old + "x"
+        lines[i] = f"{new} = {m.group(2)}"
+    return action, name, "\n".join(lines) + "\n", old, new
+
+
+@settings(max_examples=150, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(case=edited_problems())
+def test_edited_catalogue_problems_validate_or_one_line(tmp_path_factory, capsys, case):
+    """``hevopt validate`` of a valid problem with one key edited: exit 0, or exit 2 with one
+    line; a misspelt key is always an error naming the key (as unknown or as missing)."""
+    action, name, text, old, new = case
+    tmp = tmp_path_factory.mktemp("e")
+    for other, body in CATALOGUE.items():
+        (tmp / other).write_text(body)
+    (tmp / name).write_text(text)
+    status = main(["validate", str(tmp / name)])
+    err = capsys.readouterr().err
+    assert status in (0, 2), err
+    if status == 2:
+        _one_line_error(err, [name])
+    else:
+        assert err == ""
+    if action == "misspell" and new != old and not re.search(rf"^{re.escape(new)}[ \t]*=",
+                                                              CATALOGUE[name], re.M):
+        assert status == 2
+        line = err.splitlines()[0]
+        assert f".{new}'" in line or f"'{new}'" in line or f".{old}'" in line or f"'{old}'" in line

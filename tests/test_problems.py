@@ -89,3 +89,14 @@ def test_public_api_resolves():
 
     for name in hevopt.__all__:
         assert getattr(hevopt, name) is not None, name
+
+
+@pytest.mark.parametrize("path", sorted(PROBLEMS.glob("*.toml")), ids=lambda p: p.stem)
+def test_every_catalogue_file_validates(path, capsys):
+    """``hevopt validate``: each problem with the files it includes, and the vehicle file."""
+    assert main(["validate", str(path)]) == 0, capsys.readouterr().err
+    out = capsys.readouterr().out
+    kind = "vehicle file" if not is_problem_file(path) else "problem"
+    assert f"{path}: valid " in out and kind in out
+    if is_problem_file(path):
+        assert "reference-vehicle.toml" in out  # checked with its vehicle

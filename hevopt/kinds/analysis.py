@@ -24,13 +24,18 @@ from typing import Any
 import numpy as np
 
 from ..analysis import chain_modes, resonance_peak, two_mass_poles
-from ..config import Table
+from ..config import MAX_LIST_LENGTH, Table
 from ..models.driveline import chain_param_vector, two_mass_freq, two_mass_param_vector
 from ..params import TwoMassParams, VehicleParams
 from ..problem import Problem, ProblemContext
-from ..results import save_figure, write_json
 
 __all__ = ["AnalysisResult", "AnalysisSpec", "parse", "solve", "summary", "write_outputs"]
+
+
+MIN_TWO_MASS = 1e-12
+"""Smallest two-mass parameter accepted (SI units), the mirror of the files' largest magnitude
+(1e12, :data:`hevopt.config.MAX_MAGNITUDE`): within these bounds every quantity of the peak's
+closed form (:class:`hevopt.analysis.TwoMassRational`) stays a normal floating-point number."""
 
 
 @dataclass(frozen=True)
@@ -49,7 +54,7 @@ def parse_two_mass(t: Table, vehicle: VehicleParams) -> tuple[TwoMassParams, str
     tm_t = t.table("two_mass", None)
     if tm_t is None:
         return derived, "derived from the vehicle (Eqs. 21-24)"
-    over = {k: tm_t.number(k, positive=True) for k in ("J_d", "J_b", "k_b", "c_b")
+    over = {k: tm_t.number(k, positive=True, lo=MIN_TWO_MASS) for k in ("J_d", "J_b", "k_b", "c_b")
             if tm_t.has(k)}
     tm_t.done()
     if not over:
@@ -64,7 +69,7 @@ def parse(t: Table, ctx: ProblemContext) -> AnalysisSpec:
     sweep: tuple[float, ...] = ()
     if fb is not None:
         f = fb.number("f", nonnegative=True)
-        sweep = fb.numbers("sweep", ())
+        sweep = fb.numbers("sweep", (), max_length=MAX_LIST_LENGTH)  # 1000 gains at most
         if any(x < 0 for x in sweep):
             raise fb.error("sweep", list(sweep), "gains f >= 0 are expected")
         fb.done()
@@ -168,15 +173,18 @@ def solve(problem: Problem, *, progress: bool = False) -> AnalysisResult:
 
 
 def write_outputs(result: AnalysisResult, out: Path, *, figures: bool = True) -> list[Path]:
-    out = Path(out)
-    written = [write_json(out / "result.json", result)]
-    if figures:
-        from ..plots.analysis import bode_figure
+    """``result.json`` and the Bode figures, as one set (:class:`hevopt.outputs.OutputSet`)."""
+    from ..outputs import OutputSet
 
-        written.append(save_figure(bode_figure(result, closed=False), out / "bode_open.png"))
-        if result.closed_loop is not None:
-            written.append(save_figure(bode_figure(result, closed=True), out / "bode_closed.png"))
-    return written
+    with OutputSet(out) as s:
+        s.result(result)
+        if figures:
+            from ..plots.analysis import bode_figure
+
+            s.figure("bode_open.png", bode_figure(result, closed=False))
+            if result.closed_loop is not None:
+                s.figure("bode_closed.png", bode_figure(result, closed=True))
+    return s.written
 
 
 def summary(result: AnalysisResult) -> str:

@@ -48,8 +48,17 @@ Tables::
     source = "..."
     start = { uncontrolled = 1.2, compensation = 0.7, compensation_feedback = 0.4 }
 
-Outputs: ``result.json`` (``events.<event>.<strategy>.<metric>``, ``robustness``, ``paper``),
-``timeseries.npz`` (see :func:`write_timeseries`) and figures.
+Outputs: ``result.json`` (``events.<event>.<strategy>.<metric>``, ``robustness``, ``paper``,
+``goals``), ``timeseries.npz`` (see :func:`write_timeseries`) and figures.
+
+Goals. Every run (each event, strategy and plant) is checked against its event's goal
+(:func:`hevopt.metrics.event_goal`: start, idle reached and held; stop, the engine at rest). A
+run that misses it is ``failed``, with the reason, in ``goals.<event>.<strategy>.<plant>`` and
+``runs.<event>.<strategy>`` of ``result.json`` and in the summary; its metrics are still
+reported; ``failed_runs`` counts them. When, for some event, no strategy reaches the goal on
+the nominal plant, the problem has no solution (exit 3 with every strategy's reason); other
+failures (some strategies, or perturbed plants) are results: ``status`` stays
+``"simulated"``.
 """
 
 from __future__ import annotations
@@ -65,9 +74,10 @@ from typing import Any
 import numpy as np
 
 from ..config import Table
+from ..errors import NoSolutionError
 from ..metrics import METRIC_UNITS, EventMetrics, ocp_targets, wd_filter
 from ..problem import Problem, ProblemContext
-from ..results import atomic_write, save_figure, write_json
+from ..results import atomic_write
 from ..simulate import EVENTS, PROFILES, EventRun, EventSpec, PlantPerturbation
 from ..strategies import known_strategies, strategy_kind
 
@@ -228,7 +238,7 @@ def parse(t: Table, ctx: ProblemContext) -> EventProblemSpec:
     for ev in events:
         et = t.table(ev, None)
         if et is None:
-            raise t.error(ev, "<missing>", f"a table [{ev}] describing the {ev} event is needed")
+            raise t.missing(ev, f"a table [{ev}] describing the {ev} event is needed")
         specs[ev] = _event_spec(et, ev, cruise, ctrl, substeps)
     for other in EVENTS:
         if other not in events and t.has(other):
@@ -252,6 +262,9 @@ class EventResult:
         Nominal runs by event and strategy (with their time series).
     robustness
         Metrics by event, strategy and perturbation label (``nominal`` included).
+    failures
+        Why a run missed its event's goal, by event, strategy and perturbation label (only
+        the runs that failed).
     """
 
     problem: Problem
@@ -260,6 +273,24 @@ class EventResult:
     robustness: Mapping[str, Mapping[str, Mapping[str, EventMetrics]]]
     paper: Mapping[str, Any]
     stats: Mapping[str, Any] = field(default_factory=dict)
+    failures: Mapping[str, Mapping[str, Mapping[str, str]]] = field(default_factory=dict)
+
+    def failure(self, event: str, strategy: str, label: str = "nominal") -> str | None:
+        """Why the run missed its goal, or ``None`` when it reached it."""
+        return self.failures.get(event, {}).get(strategy, {}).get(label)
+
+    def failed_runs(self) -> int:
+        """How many runs (events x strategies x plants) missed their goal."""
+        return sum(len(by_label) for by in self.failures.values() for by_label in by.values())
+
+    def goals(self) -> dict[str, Any]:
+        """``{event: {strategy: {label: {"status", "reason"}}}}`` for every run."""
+        return {ev: {name: {label: {"status": "failed" if self.failure(ev, name, label)
+                                    else "simulated",
+                                    "reason": self.failure(ev, name, label)}
+                            for label in by_label}
+                     for name, by_label in by.items()}
+                for ev, by in self.robustness.items()}
 
     def metrics(self, event: str, strategy: str) -> EventMetrics:
         return self.runs[event][strategy].metrics
@@ -287,7 +318,8 @@ class EventResult:
     def targets(self) -> dict[str, Any]:
         """Issue 5's targets for ``ocp_feedback`` by event (:func:`hevopt.metrics.ocp_targets`;
         events without both strategies are left out)."""
-        out = {ev: ocp_targets(by) for ev, by in self.robustness.items()}
+        out = {ev: ocp_targets(by, self.failures.get(ev, {}))
+               for ev, by in self.robustness.items()}
         return {ev: t for ev, t in out.items() if t}
 
     def to_dict(self) -> dict[str, Any]:
@@ -296,7 +328,8 @@ class EventResult:
         strategies = {}
         runs = {}
         for ev, by in self.runs.items():
-            runs[ev] = {name: {"stats": dict(run.stats)} for name, run in by.items()}
+            runs[ev] = {name: {"status": run.status, "failure": run.failure,
+                               "stats": dict(run.stats)} for name, run in by.items()}
             for name, run in by.items():
                 strategies[name] = run.strategy.to_dict()
         rob = {ev: {name: {label: m.to_dict() for label, m in by_label.items()}
@@ -304,7 +337,9 @@ class EventResult:
         return {"kind": self.problem.kind, "status": self.status,
                 "problem": self.problem.to_dict(), "metric_units": dict(METRIC_UNITS),
                 "events": events, "paper": dict(self.paper), "comparison": self.comparison(),
-                "robustness": rob, "targets": self.targets(), "strategies": strategies,
+                "robustness": rob, "goals": self.goals(), "failed_runs": self.failed_runs(),
+                "targets": self.targets(),
+                "strategies": strategies,
                 "runs": runs,
                 "timeseries": {"file": "timeseries.npz", "signals": list(TIMESERIES_SIGNALS),
                                "key": "<event>.<strategy>.<signal>; time in <event>.t_s"},
@@ -312,13 +347,20 @@ class EventResult:
 
 
 def solve(problem: Problem, *, progress: bool = False) -> EventResult:
-    """Simulate every event under every strategy, then the robustness study."""
+    """Simulate every event under every strategy, then the robustness study.
+
+    Raises
+    ------
+    NoSolutionError
+        When, for some event, no strategy reaches the event's goal on the nominal plant.
+    """
     from ..simulate import NOMINAL, event_setup, run_event
 
     spec: EventProblemSpec = problem.spec
     t0 = time.perf_counter()
     runs: dict[str, dict[str, EventRun]] = {}
     robustness: dict[str, dict[str, dict[str, EventMetrics]]] = {}
+    failures: dict[str, dict[str, dict[str, str]]] = {}
     sims = 0
     sim_wall = 0.0
     sim_time = 0.0
@@ -344,17 +386,26 @@ def solve(problem: Problem, *, progress: bool = False) -> EventResult:
             sims += 1
             sim_wall += run.stats["wall_time_s"]
             sim_time += run.stats["simulated_time_s"]
+            failed = {"nominal": run.failure} if run.failure else {}
             for pert in spec.perturbations:
                 r = run_event(setup, strategy, pert)
                 by_label[pert.label] = r.metrics
+                if r.failure:
+                    failed[pert.label] = r.failure
                 sims += 1
                 sim_wall += r.stats["wall_time_s"]
                 sim_time += r.stats["simulated_time_s"]
             robustness[ev][name] = by_label
+            if failed:
+                failures.setdefault(ev, {})[name] = failed
             if progress:
                 m = run.metrics
-                print(f"  {ev:5s} {name:22s} peak |a_x| {m.peak_abs_accel:.3f} m/s^2",
-                      flush=True)
+                print(f"  {ev:5s} {name:22s} peak |a_x| {m.peak_abs_accel:.3f} m/s^2"
+                      + ("  FAILED" if run.failed else ""), flush=True)
+        if all(r.failed for r in runs[ev].values()):
+            why = "; ".join(f"{name}: {r.failure}" for name, r in runs[ev].items())
+            raise NoSolutionError(f"no strategy reaches the {ev} event's goal on the nominal "
+                                  f"plant ({why})")
     stats = {"wall_time_s": time.perf_counter() - t0, "simulations": sims,
              "simulation_wall_time_s": sim_wall, "simulated_time_s": sim_time,
              "real_time_factor": sim_time / sim_wall if sim_wall > 0 else None}
@@ -362,7 +413,7 @@ def solve(problem: Problem, *, progress: bool = False) -> EventResult:
         if p:
             stats.setdefault("prepare", {}).update(p)
     return EventResult(problem=problem, status="simulated", runs=runs, robustness=robustness,
-                       paper=spec.paper, stats=stats)
+                       paper=spec.paper, stats=stats, failures=failures)
 
 
 TIMESERIES_SIGNALS: Mapping[str, str] = {
@@ -408,18 +459,22 @@ def write_timeseries(result: EventResult, path: Path) -> Path:
 
 
 def write_outputs(result: EventResult, out: Path, *, figures: bool = True) -> list[Path]:
-    out = Path(out)
-    written = [write_json(out / "result.json", result),
-               write_timeseries(result, out / "timeseries.npz")]
-    if figures:
-        from ..plots.events import event_figure, robustness_figure, torque_figure
+    """``result.json``, ``timeseries.npz`` and the figures, as one set
+    (:class:`hevopt.outputs.OutputSet`)."""
+    from ..outputs import OutputSet
 
-        for ev in result.runs:
-            written.append(save_figure(event_figure(result, ev), out / f"event_{ev}.png"))
-            written.append(save_figure(torque_figure(result, ev), out / f"torques_{ev}.png"))
-        if any(len(next(iter(by.values()))) > 1 for by in result.robustness.values()):
-            written.append(save_figure(robustness_figure(result), out / "robustness.png"))
-    return written
+    with OutputSet(out) as s:
+        s.result(result)
+        write_timeseries(result, s.path("timeseries.npz"))
+        if figures:
+            from ..plots.events import event_figure, robustness_figure, torque_figure
+
+            for ev in result.runs:
+                s.figure(f"event_{ev}.png", event_figure(result, ev))
+                s.figure(f"torques_{ev}.png", torque_figure(result, ev))
+            if any(len(next(iter(by.values()))) > 1 for by in result.robustness.values()):
+                s.figure("robustness.png", robustness_figure(result))
+    return s.written
 
 
 def _fmt(x: float | None, spec: str) -> str:
@@ -431,7 +486,9 @@ def summary(result: EventResult) -> str:
     st = result.stats
     lines = [f"{result.problem.name}: {result.problem.kind}, {result.status} "
              f"({st['simulations']} simulations in {st['wall_time_s']:.1f} s, "
-             f"{st['real_time_factor']:.0f}x real time)"]
+             f"{st['real_time_factor']:.0f}x real time"
+             + (f"; {result.failed_runs()} failed their goal" if result.failures else "")
+             + ")"]
     head = (f"  {'event':5s} {'strategy':22s} {'peak|a_x|':>9s} {'paper':>5s} {'p2p':>5s} "
             f"{'rms':>5s} {'VDV':>5s} {'jerk':>5s} {'time':>5s} {'T_shaft':>7s} "
             f"{'P_MG1':>5s} {'P_MG2':>5s} {'E_MG1':>6s} {'E_MG2':>6s}")
@@ -448,7 +505,8 @@ def summary(result: EventResult) -> str:
                 f"{m.p2p_accel:5.2f} {m.rms_accel:5.3f} {m.vdv:5.3f} {m.peak_jerk:5.1f} "
                 f"{_fmt(m.duration_s, '5.2f')} {m.peak_shaft_torque:7.0f} "
                 f"{m.mg1_peak_power_w / 1e3:5.1f} {m.mg2_peak_power_w / 1e3:5.1f} "
-                f"{m.mg1_energy_j / 1e3:6.2f} {m.mg2_energy_j / 1e3:6.2f}")
+                f"{m.mg1_energy_j / 1e3:6.2f} {m.mg2_energy_j / 1e3:6.2f}"
+                + ("  FAILED" if run.failed else ""))
     labels: list[str] = []
     for by in result.robustness.values():
         for by_label in by.values():
@@ -462,9 +520,17 @@ def summary(result: EventResult) -> str:
                                                                  for lb in labels))
         for ev, by in result.robustness.items():
             for name, by_label in by.items():
-                cells = " ".join(f"{by_label[lb].peak_abs_accel:10.3f}" if lb in by_label
-                                 else f"{'-':>10s}" for lb in labels)
+                cells = " ".join(
+                    (f"{by_label[lb].peak_abs_accel:9.3f}!" if result.failure(ev, name, lb)
+                     else f"{by_label[lb].peak_abs_accel:10.3f}") if lb in by_label
+                    else f"{'-':>10s}" for lb in labels)
                 lines.append(f"  {ev:5s} {name:22s} {cells}")
+        if result.failures:
+            lines.append("  ! failed its goal (see below)")
+    for ev, by in result.failures.items():
+        for name, by_label in by.items():
+            for label, why in by_label.items():
+                lines.append(f"  FAILED {ev} {name} ({label}): {why}")
     for ev, tg in result.targets().items():
         met = [lb for lb, v in tg.items() if v["met"]]
         missed = [lb for lb, v in tg.items() if not v["met"]]

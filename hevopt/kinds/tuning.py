@@ -392,7 +392,7 @@ def parse(t: Table, ctx: ProblemContext) -> TuningSpec:
             raise t.error("objective", objective, "\"fixed\" evaluates a given f: "
                           "method = \"root-locus\" is expected")
         if gt is None:
-            raise t.error("gain", "<missing>", "objective = \"fixed\" needs [gain] f = ...")
+            raise t.missing("gain", "objective = \"fixed\" needs [gain] f = ...")
         fixed_f = gt.number("f", nonnegative=True)
         gt.done()
     elif gt is not None:
@@ -900,11 +900,12 @@ def _discrete_controller(K: np.ndarray, Ts: float, delay: int) -> Any:
     tf = None
     if (p_in, p_out) == (1, 1):
         tf = TransferFunction(num=tuple([0.0] * delay + [float(K[0, 0])]), den=(1.0,))
+    lag = f"y[k-{delay}]" if delay else "y[k]"
     if (p_in, p_out) == (1, 1):
-        eq = f"u[k] = {float(K[0, 0])!r} * y[k-{delay}]" if delay else f"u[k] = {K[0, 0]!r} * y[k]"
+        eq = f"u[k] = {float(K[0, 0])!r} * {lag}"  # float: a numpy scalar's repr is np.float64(...)
     else:
-        eq = (f"u[k] = gain @ y[k-{delay}]" if delay else "u[k] = gain @ y[k]") + \
-             " (state space: u[k] = C x[k] + D y[k]; x[k+1] = A x[k] + B y[k])"
+        eq = (f"u[k] = gain @ {lag}"
+              " (state space: u[k] = C x[k] + D y[k]; x[k+1] = A x[k] + B y[k])")
     return Discrete(
         sample_time_s=float(Ts), delay_samples=int(delay),
         method=(f"static gain sampled every {Ts:g} s; the output computed from the measurement "
@@ -1074,24 +1075,23 @@ def _gains_lmi(problem: Problem, spec: TuningSpec,
 def write_outputs(result: TuningResult, out: Path, *, figures: bool = True) -> list[Path]:
     """``result.json``, ``gains.json`` (validated) and the figures."""
     from ..gains import write_gains
-    from ..results import save_figure, write_json
+    from ..outputs import OutputSet
 
-    out = Path(out)
-    written = [write_json(out / "result.json", result),
-               write_gains(out / "gains.json", result.gains)]
-    if figures:
-        from ..plots import tuning as pt
+    with OutputSet(out) as s:  # one set (see hevopt.outputs)
+        s.result(result)
+        write_gains(s.path("gains.json"), result.gains)
+        if figures:
+            from ..plots import tuning as pt
 
-        if result.method == "root-locus":
-            written.append(save_figure(pt.root_locus_figure(result), out / "root_locus.png"))
-        else:
-            written.append(save_figure(pt.lmi_poles_figure(result), out / "lmi_poles.png"))
-        written.append(save_figure(pt.bode_figure(result), out / "bode_closed.png"))
-        written.append(save_figure(pt.step_figure(result), out / "step.png"))
-        for loc in result.plot["loci"]:
-            written.append(save_figure(pt.locus_figure(loc),
-                                       out / f"locus_{loc.model}_{loc.parameter}.png"))
-    return written
+            if result.method == "root-locus":
+                s.figure("root_locus.png", pt.root_locus_figure(result))
+            else:
+                s.figure("lmi_poles.png", pt.lmi_poles_figure(result))
+            s.figure("bode_closed.png", pt.bode_figure(result))
+            s.figure("step.png", pt.step_figure(result))
+            for loc in result.plot["loci"]:
+                s.figure(f"locus_{loc.model}_{loc.parameter}.png", pt.locus_figure(loc))
+    return s.written
 
 
 def summary(result: TuningResult) -> str:
