@@ -54,12 +54,17 @@ def setups(problem):
     return {ev: event_setup(spec, problem.vehicle) for ev, spec in problem.spec.events.items()}
 
 
-@pytest.fixture(scope="module")
-def nominal_runs(problem, setups):
+@pytest.fixture(scope="module", params=["paper", pytest.param("ocp", marks=pytest.mark.slow)])
+def nominal_runs(request, problem, setups):
+    """The nominal runs of the paper's strategies, or (slow tier: each solves its events' OCPs)
+    of the optimal-control ones, each beside ``uncontrolled``."""
+    def wanted(name: str) -> bool:
+        return name == "uncontrolled" or name.startswith("ocp") == (request.param == "ocp")
+
     out = {}
     for ev, setup in setups.items():
         out[ev] = {}
-        for name in problem.spec.strategies:
+        for name in filter(wanted, problem.spec.strategies):
             strategy = strategy_kind(name).build(problem.spec.strategy_options[name], setup)
             out[ev][name] = run_event(setup, strategy)
     return out
@@ -161,8 +166,9 @@ def test_every_strategy_beats_uncontrolled(nominal_runs):
             m = run.metrics
             assert m.peak_abs_accel < base.peak_abs_accel, (ev, name)
             assert m.vdv < base.vdv, (ev, name)
-        assert (by["compensation_feedback"].metrics.peak_abs_accel
-                < by["compensation"].metrics.peak_abs_accel)
+        if "compensation" in by:
+            assert (by["compensation_feedback"].metrics.peak_abs_accel
+                    < by["compensation"].metrics.peak_abs_accel)
 
 
 def test_uncontrolled_peaks_are_calibrated_to_the_paper(problem, nominal_runs):

@@ -12,8 +12,11 @@ nbformat = pytest.importorskip("nbformat")
 nbclient = pytest.importorskip("nbclient")
 
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
-# Notebooks that solve a torque OCP take a minute or more: the slow tier runs them.
-TIERED = [pytest.param(p, marks=pytest.mark.slow) if "ocp" in p.stem else p for p in NOTEBOOKS]
+# Notebooks that solve torque OCPs (the OCP notebook; the reproduction solves the start-stop
+# comparison, whose strategies include the OCP's) take a minute or more: the slow tier runs them.
+SOLVE_OCPS = {"torque-ocp", "paper-reproduction"}
+TIERED = [pytest.param(p, marks=pytest.mark.slow) if p.stem in SOLVE_OCPS else p
+          for p in NOTEBOOKS]
 
 
 def test_there_are_notebooks():

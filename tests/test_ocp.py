@@ -442,6 +442,7 @@ def _pareto_rows(result):
     return [tuple(r.get(k) for k in keys) for r in result.pareto]
 
 
+@pytest.mark.slow
 def test_pareto_sweep_in_a_second_process_gives_the_same_rows(tmp_path, monkeypatch):
     """The sweep's solves in a child process, here, or re-used from the main solve (a sweep
     time equal to the given cranking time) give the same rows; a failed child is replaced by
@@ -498,6 +499,7 @@ ripple_scale = [1.2]
 """
 
 
+@pytest.mark.slow
 def test_a_comparison_solves_its_events_ocps_side_by_side(tmp_path, monkeypatch):
     """A comparison's torque OCPs (one per event, shared by ocp and ocp_feedback) are solved
     before the strategies are built, one of them in a second process; the results are those
@@ -544,6 +546,7 @@ def test_a_comparison_solves_its_events_ocps_side_by_side(tmp_path, monkeypatch)
     assert rows_failed == rows
 
 
+@pytest.mark.slow
 def test_a_sweep_point_below_the_free_time_plan_is_reported(tmp_path, capsys):
     """With a free cranking time, a sweep point whose objective is below the plan's is named in
     stats.sweep_below_plan and the summary (the free-time solve found a local optimum), and
