@@ -30,7 +30,8 @@ from .errors import Described, ProblemError
 
 __all__ = ["MAX_INPUT_BYTES", "MAX_LIST_LENGTH", "MAX_MAGNITUDE", "MAX_NESTING",
            "MAX_STRING_CHARS", "MissingKeyError", "Table", "UnknownKeyError",
-           "parse_with_suggestions", "read_input_bytes", "read_toml", "recording_reads"]
+           "parse_with_suggestions", "read_input_bytes", "read_input_text", "read_toml",
+           "recording_reads"]
 
 _MISSING = object()
 _T = TypeVar("_T")
@@ -106,6 +107,16 @@ def read_input_bytes(path: str | Path, *, limit: int = MAX_INPUT_BYTES) -> bytes
     return b"".join(chunks)
 
 
+def read_input_text(path: str | Path, format_name: str) -> str:
+    """:func:`read_input_bytes` decoded as UTF-8 (``format_name``, e.g. "TOML", for the message)."""
+    raw = read_input_bytes(path)
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ProblemError(Path(path), None, "<bytes>",
+                           f"a UTF-8 {format_name} file is expected") from None
+
+
 @contextlib.contextmanager
 def recording_reads() -> Iterator[list[Path]]:
     """Within the block, every file passed to :func:`read_input_bytes`, in order, once each."""
@@ -126,11 +137,7 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     and arrays nested over :data:`MAX_NESTING` deep, are errors naming the key where known.
     """
     p = Path(path)
-    raw = read_input_bytes(p)
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        raise ProblemError(p, None, "<bytes>", "a UTF-8 TOML file is expected") from None
+    text = read_input_text(p, "TOML")
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

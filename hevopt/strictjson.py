@@ -1,6 +1,6 @@
 """Reading untrusted JSON into plain data, with one-line errors.
 
-:func:`read_json` reads a file through :func:`hevopt.config.read_input_bytes` (regular files
+:func:`read_json` reads a file through :func:`hevopt.config.read_input_text` (regular files
 only, bounded size) and accepts only JSON whose meaning is unambiguous and whose numbers are
 usable: no duplicate keys (``json`` would silently keep the last), no ``NaN``/``Infinity`` and
 no number that overflows to infinity (``1e400``), no number of magnitude above
@@ -16,7 +16,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from .config import MAX_MAGNITUDE, read_input_bytes
+from .config import MAX_MAGNITUDE, read_input_text
 from .errors import ProblemError
 
 __all__ = ["MAX_DEPTH", "MAX_INT_DIGITS", "MAX_MAGNITUDE", "check_tree", "json_path", "read_json"]
@@ -122,11 +122,7 @@ def read_json(path: str | Path) -> Any:
         naming the file, the JSON path and the value.
     """
     p = Path(path)
-    raw = read_input_bytes(p)
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        raise ProblemError(p, None, "<bytes>", "a UTF-8 JSON file is expected") from None
+    text = read_input_text(p, "JSON")
     try:
         doc = json.loads(text, object_pairs_hook=_pairs, parse_int=_parse_int,
                          parse_float=_parse_float, parse_constant=_parse_constant)
