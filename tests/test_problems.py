@@ -8,6 +8,7 @@ import sys
 
 import pytest
 
+import catalogue_baseline
 from conftest import PROBLEMS
 from hevopt.cli import main
 from hevopt.problem import is_problem_file
@@ -42,15 +43,19 @@ def test_problem_solves_from_the_cli(path, tmp_path, capsys):
     assert result["status"] in ("solved", "optimal", "feasible", "simulated")
     assert any(p.suffix == ".png" for p in out.iterdir())
     assert path.stem in captured.out or result["problem"]["name"] in captured.out
-    # the torque OCP's targets (issue 5) on the nominal and every perturbed plant (by event
+    # the torque OCP's targets on the nominal and every perturbed plant (by event
     # for a comparison)
     targets = result.get("targets", {})
     if result["kind"] == "compare":
         targets = {f"{ev}.{lb}": t for ev, by in targets.items() for lb, t in by.items()}
     for label, target in targets.items():
         assert target["met"], (label, target)
-    if path.name == "paper-start-stop.toml":  # the issue: it compares all strategies
+    if path.name == "paper-start-stop.toml":  # it compares all strategies, at both events
         assert set(result["targets"]) == {"start", "stop"}
+    # the numbers as recorded before the code was restructured (tests/catalogue_baseline.py)
+    recorded = catalogue_baseline.load(path.stem)
+    assert recorded is not None, f"no recorded result for {path.name}"
+    assert catalogue_baseline.differences(recorded, result) == []
 
 
 def test_analysis_result_keys(tmp_path):
