@@ -112,7 +112,8 @@ def _instructions(ocp: TorqueOCP, setup, tr: Transcription, lifted: bool) -> dic
 def _reference_start(nlp, setup) -> tuple[dict, np.ndarray, np.ndarray, dict]:
     """Grid, NLP parameters, warm start and bounds of the reference (cranking time 0.5 s
     given), exactly as hevopt's solve makes them (the compensation strategy's trajectory)."""
-    from hevopt.ocp import _interp_rows, _warm_start  # noqa: PLC0415
+    from hevopt.ocp.solve import _warm_start  # noqa: PLC0415
+    from hevopt.ocp.transcription import _interp_rows  # noqa: PLC0415
 
     grid = nlp.grid(T_CRANK, False)
     pg = nlp.global_params()

@@ -24,8 +24,8 @@ from .config import MissingKeyError, Table, check_path, parse_with_suggestions, 
 from .errors import ProblemError
 from .params import VEHICLE_TABLES, VehicleParams, load_vehicle, parse_vehicle
 
-__all__ = ["KINDS", "Problem", "ProblemContext", "is_problem_file", "kind_module", "load_problem",
-           "validate_input"]
+__all__ = ["KIND_STRATEGIES", "KINDS", "Problem", "ProblemContext", "is_problem_file",
+           "kind_module", "load_problem", "validate_input"]
 
 KINDS: dict[str, str] = {
     "analysis": "hevopt.kinds.analysis",
@@ -35,6 +35,14 @@ KINDS: dict[str, str] = {
     "torque-ocp": "hevopt.kinds.ocp",
 }
 """kind -> module implementing ``parse``, ``solve``, ``write_outputs``, ``summary``."""
+
+KIND_STRATEGIES: dict[str, str] = {
+    "ocp": "torque-ocp",
+    "ocp_feedback": "torque-ocp",
+}
+"""Event strategies a kind provides: strategy name -> the kind (:data:`KINDS`) whose module has
+them in ``EVENT_STRATEGIES`` (:func:`hevopt.strategies.strategy_kind` imports it when a
+problem first names the strategy)."""
 
 
 @dataclass(frozen=True)

@@ -58,7 +58,10 @@ def sweep_workers() -> int:
 def solve_points(ocp: Any, setup: Any, tr: Any, times: Sequence[float], *,
                  nlp: Any = None) -> list[dict[str, Any]]:
     """Solve the OCP at each given cranking time: ``{"T": T, "solution": OCPSolution}`` or
-    ``{"T": T, "error": NoSolutionError}`` per time (``nlp``: a built NLP to re-use)."""
+    ``{"T": T, "error": NoSolutionError}`` per time (``nlp``: a built NLP to re-use).
+
+    :mod:`hevopt.ocp` is imported here, when called (in the child, or by the kind that runs
+    the sweep): this module stays light, and the OCP package never imports it."""
     from .errors import NoSolutionError  # noqa: PLC0415 - keeps this module light to import
     from .ocp import build_event_nlp, solve_event_ocp  # noqa: PLC0415
 

@@ -23,7 +23,6 @@ from hevopt.ocp import (
     OCPLimits,
     TorqueOCP,
     Transcription,
-    _warp_time,
     build_event_nlp,
     ocp_feedback_strategy,
     ocp_strategy,
@@ -33,6 +32,7 @@ from hevopt.ocp import (
     solve_event_ocp,
     write_lookup_table,
 )
+from hevopt.ocp.solve import _warp_time
 from hevopt.problem import load_problem
 from hevopt.simulate import NOMINAL, PlantPerturbation, event_setup, run_event
 from hevopt.strategies import Strategy
@@ -190,6 +190,7 @@ def test_lookup_table_replays_the_commands(small_start, tmp_path):
     assert np.allclose(cols["T_MG1_cmd_nm"][k], sol.controls["T_MG1_cmd"][k])
 
 
+@pytest.mark.slow  # a full solve that ends infeasible
 def test_too_low_battery_limit_is_exit_3(tmp_path, capsys):
     # cruising needs about 1.6 kW; cranking to 1000 rpm in 0.2 s needs far more than 4 kW
     path = _write(tmp_path, limits="battery_power_w = 4000.0", max_iter=150)
@@ -201,6 +202,7 @@ def test_too_low_battery_limit_is_exit_3(tmp_path, capsys):
     assert not (tmp_path / "out" / "result.json").exists()
 
 
+@pytest.mark.slow  # a full solve that ends infeasible
 def test_infeasible_is_detected_in_python(small_start):
     problem, setup, nlp, _ = small_start
     with pytest.raises(NoSolutionError) as exc:
@@ -504,7 +506,7 @@ def test_a_comparison_solves_its_events_ocps_side_by_side(tmp_path, monkeypatch)
     """A comparison's torque OCPs (one per event, shared by ocp and ocp_feedback) are solved
     before the strategies are built, one of them in a second process; the results are those
     of one process, and a failed child is replaced by solves here."""
-    import hevopt.ocp
+    import hevopt.kinds.ocp_strategies as ocp_strategies
     import hevopt.sweep
     from hevopt.api import solve
 
@@ -513,17 +515,18 @@ def test_a_comparison_solves_its_events_ocps_side_by_side(tmp_path, monkeypatch)
         vehicle=(PROBLEMS / "reference-vehicle.toml").as_posix()))
     problem = load_problem(path)
 
-    solve_here = hevopt.ocp.solve_event_ocp
+    # the strategies' solves, where they are looked up
+    solve_here = ocp_strategies.solve_event_ocp
     calls: list[str] = []
 
     def counted(ocp, *args, **kwargs):
         calls.append(ocp.event)
         return solve_here(ocp, *args, **kwargs)
 
-    monkeypatch.setattr(hevopt.ocp, "solve_event_ocp", counted)
+    monkeypatch.setattr(ocp_strategies, "solve_event_ocp", counted)
 
     def run(workers: str):
-        monkeypatch.setattr(hevopt.ocp, "_SOLVED", {})  # no solution memoised by another run
+        monkeypatch.setattr(ocp_strategies, "_SOLVED", {})  # none memoised by another run
         monkeypatch.setenv("HEVOPT_WORKERS", workers)
         calls.clear()
         r = solve(problem)
@@ -606,3 +609,27 @@ def test_the_summary_and_result_count_the_iterations_of_every_phase(tmp_path, ca
     for p in o["phases"]:
         assert f"{p['phase']} {p['iterations']} (" in line
     assert "1 in a second process" in line
+
+
+def test_the_ocp_package_is_split_and_imports_neither_the_sweep_nor_the_kinds():
+    """hevopt.ocp is a package of modules under 700 lines; importing it runs neither
+    hevopt.sweep nor a kind (the kind orchestrates the sweep), and the strategies ``ocp`` and
+    ``ocp_feedback`` are the torque-OCP kind's, found by name (hevopt.problem.KIND_STRATEGIES)."""
+    import subprocess
+
+    from conftest import ROOT
+    from hevopt.strategies import strategy_kind
+
+    pkg = ROOT / "hevopt" / "ocp"
+    assert pkg.is_dir() and not (ROOT / "hevopt" / "ocp.py").exists()
+    sizes = {p.name: len(p.read_text(encoding="utf-8").splitlines()) for p in pkg.glob("*.py")}
+    assert len(sizes) >= 8 and max(sizes.values()) < 700, sizes
+    code = ("import sys, hevopt.ocp; print(sorted(m for m in sys.modules "
+            "if m == 'hevopt.sweep' or m.startswith('hevopt.kinds')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=ROOT).stdout.strip()
+    assert out == "[]"
+    import hevopt.kinds.ocp as kind
+
+    for name in ("ocp", "ocp_feedback"):
+        assert strategy_kind(name) is kind.EVENT_STRATEGIES[name]

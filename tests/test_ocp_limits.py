@@ -10,6 +10,7 @@ import pytest
 
 import hevopt.kinds.ocp
 import hevopt.ocp
+import hevopt.ocp.solve
 from conftest import PROBLEMS
 from hevopt.cli import main
 
@@ -21,7 +22,8 @@ def _no_nlp(*args, **kwargs):
 @pytest.fixture
 def no_nlp(monkeypatch):
     monkeypatch.setattr(hevopt.ocp.EventNLP, "__init__", _no_nlp)
-    monkeypatch.setattr(hevopt.ocp, "build_event_nlp", _no_nlp)
+    monkeypatch.setattr(hevopt.ocp, "build_event_nlp", _no_nlp)  # hevopt.sweep's look-up
+    monkeypatch.setattr(hevopt.ocp.solve, "build_event_nlp", _no_nlp)  # solve_event_ocp's
     monkeypatch.setattr(hevopt.kinds.ocp, "build_event_nlp", _no_nlp)
     monkeypatch.setenv("HEVOPT_WORKERS", "0")
 
@@ -56,9 +58,9 @@ def test_the_api_checks_the_limits_it_is_given_before_building(tmp_path, no_nlp)
     says so without building an NLP; the vehicle's own limit passes the check."""
     from hevopt.errors import NoSolutionError
     from hevopt.ocp import OCPLimits, solve_event_ocp
+    from hevopt.ocp.startcheck import start_limit_violations
     from hevopt.problem import load_problem
     from hevopt.simulate import event_setup
-    from hevopt.startlimits import start_limit_violations
 
     problem = load_problem(_crank_ocp(tmp_path, 30000.0))
     spec = problem.spec

@@ -6,7 +6,9 @@ replayed by the event controller as feedforward (``ocp``) and with the transfer-
 a sweep over the cranking time gives the Pareto front of peak |a_x| against cranking time
 (its solves in a second process beside the main solve, :mod:`hevopt.sweep`; a sweep time equal
 to the given cranking time is the main solve itself), and the optimal torques are re-simulated
-with CVODES.
+with CVODES. The strategies ``ocp`` and ``ocp_feedback`` (for the event and compare kinds too)
+are this kind's: :data:`EVENT_STRATEGIES` (:mod:`hevopt.kinds.ocp_strategies`), which
+:mod:`hevopt.strategies` finds here by name.
 
 Tables::
 
@@ -34,7 +36,7 @@ Tables::
 
 Outputs: ``result.json`` (``ocp.*``: ``ocp.iterations`` counts every solver run, ``ocp.phases``
 each phase (first solve, polish, sweep) with its iterations, status and wall time, see
-:mod:`hevopt.solvephases`; ``events.<event>.<strategy>.<metric>``, ``robustness``, ``pareto``,
+:mod:`hevopt.ocp.phases`; ``events.<event>.<strategy>.<metric>``, ``robustness``, ``pareto``,
 ``resimulation``), ``trajectory.csv`` + ``trajectory.json`` (the lookup table of
 :func:`hevopt.ocp.write_lookup_table`), ``timeseries.npz`` and figures.
 """
@@ -61,21 +63,22 @@ from ..ocp import (
     build_event_nlp,
     ocp_feedback_strategy,
     ocp_strategy,
-    parse_ocp_table,
     resimulate,
     solve_event_ocp,
     write_lookup_table,
 )
+from ..ocp.phases import attempt_phases, describe, solve_phases, sweep_phase, total_iterations
+from ..ocp.startcheck import check_start_limits
 from ..problem import Problem, ProblemContext
 from ..results import atomic_write
 from ..simulate import EVENTS, EventRun, EventSetup, EventSpec, PlantPerturbation
-from ..solvephases import attempt_phases, describe, solve_phases, sweep_phase, total_iterations
-from ..startlimits import check_start_limits
 from ..strategies import Strategy, known_strategies, parse_feedback_gain, strategy_kind
 from ..sweep import SweepWorker, solve_points, sweep_workers
 from .event import _event_spec, _fmt, _perturbations, parse_settings
+from .ocp_strategies import EVENT_STRATEGIES, parse_ocp_table
 
-__all__ = ["OCPProblemSpec", "OCPResult", "parse", "solve", "summary", "write_outputs"]
+__all__ = ["EVENT_STRATEGIES", "OCPProblemSpec", "OCPResult", "parse", "solve", "summary",
+           "write_outputs"]
 
 _OCP_STRATEGIES = ("ocp", "ocp_feedback")
 
@@ -114,7 +117,10 @@ class OCPProblemSpec:
         ocp = self.ocp
         if ocp.weights.robust and ocp.feedback_gain is None and \
                 "ocp_feedback" in self.strategies:
-            ocp = replace(ocp, feedback_gain=self.strategy_options["ocp_feedback"].resolve())
+            from .tuned_gain import resolve_tunings
+
+            fb = resolve_tunings({"f": self.strategy_options["ocp_feedback"]})["f"]
+            ocp = replace(ocp, feedback_gain=fb.resolve())
         return ocp
 
     def to_dict(self) -> dict[str, Any]:
@@ -148,6 +154,9 @@ def parse(t: Table, ctx: ProblemContext) -> OCPProblemSpec:
             options[n] = strategy_kind(n, ctx.file, "strategies").parse(sub, ctx)
     if st is not None:
         st.done()
+    from .tuned_gain import load_tunings
+
+    load_tunings(options)  # in full, with their vehicles: errors now, not after a long run
     cruise, ctrl, substeps = parse_settings(t)
     et = t.table(event, None)
     if et is None:
@@ -203,7 +212,7 @@ class OCPResult:
     resimulation
         The optimal torques re-simulated with CVODES.
     phases
-        The solver runs behind the result (:mod:`hevopt.solvephases`): first solve, polish
+        The solver runs behind the result (:mod:`hevopt.ocp.phases`): first solve, polish
         (a free cranking time) and the sweep, each with its iterations, status and wall time.
     """
 
@@ -283,6 +292,9 @@ def solve(problem: Problem, *, progress: bool = False) -> OCPResult:
     # limits the steady start already breaks: exit 3 at once, before the feedback's tuning
     # and the NLP's build
     check_start_limits(spec.ocp, plan)
+    from .tuned_gain import resolve_tunings
+
+    spec = replace(spec, strategy_options=resolve_tunings(spec.strategy_options))
     spec = replace(spec, ocp=spec.planned_ocp())
     nlp = build_event_nlp(spec.ocp, plan, spec.transcription)
     if progress:

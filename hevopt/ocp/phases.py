@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-from .errors import NoSolutionError
+from ..errors import NoSolutionError
 
 __all__ = ["OCPSolveError", "attempt_phases", "describe", "solve_phases", "sweep_phase",
            "total_iterations"]

@@ -6,10 +6,11 @@ delay (``delay_periods = 1``) the first interval's commands are fixed to them to
 constraints at that node are then numbers: when the steady point already breaks one (a 0.5 kW
 battery against a cruise that draws 1.6 kW), no trajectory can start, and the solver would
 only find out after hundreds of iterations and the NLP's build. :func:`check_start_limits`
-evaluates the OCP's own path constraints there (:func:`hevopt.ocp.path_constraints` with
-:func:`hevopt.ocp.path_bounds`, the rows the fixed values determine), and the motors' speed
-and torque limits, and raises :class:`~hevopt.errors.NoSolutionError` naming each broken limit
-and its value, in milliseconds.
+evaluates the OCP's own path constraints there
+(:func:`hevopt.ocp.constraints.path_constraints` with
+:func:`hevopt.ocp.constraints.path_bounds`, the rows the fixed values determine), and the
+motors' speed and torque limits, and raises :class:`~hevopt.errors.NoSolutionError` naming
+each broken limit and its value, in milliseconds.
 """
 
 from __future__ import annotations
@@ -20,11 +21,15 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 
-from .errors import NoSolutionError
+from ..errors import NoSolutionError
+from ..numerics import cubic_ramp
+from ..plant import PLANT_OUTPUTS
+from .constraints import _plant_data, path_bounds, path_constraints
+from .problem import _PG, CONSTRAINTS, global_params
 
 if TYPE_CHECKING:
-    from .ocp import OCPLimits, TorqueOCP
-    from .simulate import EventSetup
+    from ..simulate import EventSetup
+    from .problem import OCPLimits, TorqueOCP
 
 __all__ = ["check_start_limits", "start_limit_violations"]
 
@@ -41,33 +46,31 @@ def start_limit_violations(ocp: TorqueOCP, setup: EventSetup, *,
                            limits: OCPLimits | None = None, plant: Any = None) -> list[str]:
     """The limits the steady point at the horizon's start breaks, each with its value and
     where it comes from (empty when none); ``plant``: the OCP's plant data if built."""
-    from . import ocp as m  # noqa: PLC0415 - hevopt.ocp calls this module
-
-    pl = plant if plant is not None else m._plant_data(setup)
+    pl = plant if plant is not None else _plant_data(setup)
     lim = limits or ocp.limits
     spec, v = setup.spec, setup.vehicle
     x0 = np.asarray(setup.x0, dtype=float)
     u_prev = x0[-2:]
-    pg = m.global_params(ocp, setup, lim)
+    pg = global_params(ocp, setup, lim)
     u = ca.SX.sym("u", 2)
     pgs = ca.SX.sym("pg", pg.size)
-    pgd = {n: pgs[i] for i, n in enumerate(m._PG)}
+    pgd = {n: pgs[i] for i, n in enumerate(_PG)}
     # the first node's time and combustion state, as the stage functions have them
     t, T_c = -spec.pre_time_s, ocp.crank_time_s[0]
     t_ev = pgd["fire_eT"] * T_c + pgd["fire_t0"]
-    fired = pgd["fire_f0"] + (pgd["fire_f1"] - pgd["fire_f0"]) * m._cubic(
+    fired = pgd["fire_f0"] + (pgd["fire_f1"] - pgd["fire_f0"]) * cubic_ramp(
         (t - t_ev) / pgd["fire_ramp"])
     _, y = pl.f(x0[:11], u, ca.vertcat(fired, pgd["T_road"]))
-    c = m.path_constraints(u, (u - u_prev) / spec.control_period_s, y, pgd, pl)
+    c = path_constraints(u, (u - u_prev) / spec.control_period_s, y, pgd, pl)
     cv, yv = (np.array(a, dtype=float).ravel()
               for a in ca.Function("start_point", [u, pgs], [c, y])(u_prev, pg))
-    Y = {n: yv[i] for i, n in enumerate(m.PLANT_OUTPUTS)}
+    Y = {n: yv[i] for i, n in enumerate(PLANT_OUTPUTS)}
     P_bat = lim.battery_power_w or v.battery.power_limit_w
-    lo, hi = m.path_bounds(pl, P_bat)
+    lo, hi = path_bounds(pl, P_bat)
     # rows the fixed first node determines: all of them when its commands are fixed too
     fixed = spec.delay_periods == 1
     out: list[str] = []
-    for i, name in enumerate(m.CONSTRAINTS):
+    for i, name in enumerate(CONSTRAINTS):
         if not (fixed or not ca.depends_on(c[i], u)):
             continue
         if lo[i] - _RTOL * abs(lo[i]) <= cv[i] <= hi[i] + _RTOL * abs(hi[i]):
