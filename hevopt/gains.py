@@ -46,6 +46,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ProblemError
+from .requirements import RegionSpec  # re-exported: hevopt.gains.RegionSpec stays importable
 from .strictjson import check_tree, json_path, read_json
 
 __all__ = [
@@ -209,24 +210,6 @@ class Discrete:
 
 
 @dataclass(frozen=True)
-class RegionSpec:
-    """An s-plane region for the closed-loop poles (Chilali-Gahinet LMI regions).
-
-    ``type`` is ``"half-plane"`` (``Re s <= max_real_part``), ``"sector"`` (damping ratio
-    ``>= min_damping``) or ``"disk"`` (``|s - center| <= radius``); the other fields are ``None``.
-    """
-
-    type: str
-    max_real_part: float | None = None
-    min_damping: float | None = None
-    center: float | None = None
-    radius: float | None = None
-
-    def to_dict(self) -> dict[str, Any]:
-        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
-
-
-@dataclass(frozen=True)
 class RequirementsInfo:
     """What was asked: the requirement values (``None`` when not given) and their regions."""
 
@@ -294,7 +277,7 @@ def _thaw(v: Any) -> Any:
     return v
 
 
-@functools.cache
+@functools.lru_cache(maxsize=64)  # one entry per format dataclass (about 15)
 def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
@@ -335,7 +318,7 @@ def _build(cls: type, data: Mapping[str, Any]) -> Any:
 # ---------------------------------------------------------------------------------------------
 # schema and validation
 
-@functools.cache
+@functools.lru_cache(maxsize=1)
 def schema() -> dict[str, Any]:
     """The JSON Schema of gains files shipped with the package (``schemas/gains.schema.json``)."""
     text = (resources.files("hevopt") / "schemas" / "gains.schema.json").read_text("utf-8")
@@ -587,7 +570,7 @@ def utc_now() -> str:
 
 def versions(*packages: str) -> dict[str, str]:
     """Versions of python, hevopt, casadi, numpy and ``packages`` (read from metadata)."""
-    from . import __version__
+    from .version import __version__
 
     out = {"python": platform.python_version(), "hevopt": __version__}
     for name in ("casadi", "numpy", *packages):

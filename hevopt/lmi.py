@@ -44,14 +44,13 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import cache
+from functools import lru_cache
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from .errors import NoSolutionError
-from .gains import RegionSpec
 from .models.driveline import (
     CHAIN_INPUTS,
     CHAIN_OUTPUTS,
@@ -64,6 +63,7 @@ from .models.driveline import (
 )
 from .models.gearset import ring_torque_split, ripple_split
 from .params import TwoMassParams, VehicleParams
+from .requirements import RegionSpec, region_violation
 
 __all__ = [
     "LmiResult",
@@ -213,7 +213,7 @@ def two_mass_relative(tm: TwoMassParams) -> RelativeModel:
         inputs=("T_fb",), input_units=("N m",), weights=np.array([1.0, 1.0 / w_twist]))
 
 
-@cache
+@lru_cache(maxsize=1)  # one symbolic function, built once
 def _chain_linear() -> ca.Function:
     p = ca.SX.sym("p", len(CHAIN_PARAMS))
     x = ca.SX.sym("x", len(CHAIN_STATES))
@@ -507,8 +507,6 @@ def regional_state_feedback(models: Sequence[RelativeModel], regions: Sequence[R
     Kw = np.asarray(Y.value) @ np.linalg.inv(np.asarray(X.value))
     K = Kw @ np.diag(1.0 / W)
     poles = tuple(np.linalg.eigvals(mod.closed_loop(K)) for mod in models)
-    from .tuning import region_violation
-
     viol = max(region_violation(complex(s), r) for p in poles for s in p for r in regions)
     stats["wall_time_s"] = time.perf_counter() - t0
     if viol > 0:

@@ -10,11 +10,11 @@ import pytest
 import hevopt.lmi as lmi_mod
 from conftest import PROBLEMS
 from hevopt.cli import main
+from hevopt.discrete import discrete_check
 from hevopt.errors import NoSolutionError
-from hevopt.gains import RegionSpec
 from hevopt.lmi import chain_relative, regional_state_feedback, two_mass_relative
 from hevopt.models.driveline import chain_model, chain_param_vector
-from hevopt.tuning import Requirements, discrete_check, region_violation
+from hevopt.requirements import RegionSpec, Requirements, region_violation
 
 VEHICLE = PROBLEMS / "reference-vehicle.toml"
 
@@ -164,3 +164,22 @@ def test_repeated_solves_of_a_cached_problem(vehicle):
     first = regional_state_feedback([m], regions)
     second = regional_state_feedback([m], regions)
     assert np.allclose(first.K, second.K, rtol=1e-6, atol=1e-6 * np.abs(first.K).max())
+
+
+def test_result_poles_that_disagree_with_the_eigenvalues_raise(monkeypatch):
+    """The re-verification of the LMI poles on each vertex's model was an ``assert`` (gone under
+    ``python -O``); it is a check that raises."""
+    import dataclasses
+
+    from hevopt.kinds.tuning import solve
+    from hevopt.problem import load_problem
+
+    real = lmi_mod.regional_state_feedback
+
+    def shifted(*args, **kwargs):
+        res = real(*args, **kwargs)
+        return dataclasses.replace(res, poles=tuple(p - 1.0 for p in res.poles))
+
+    monkeypatch.setattr(lmi_mod, "regional_state_feedback", shifted)
+    with pytest.raises(RuntimeError, match="disagree"):
+        solve(load_problem(PROBLEMS / "lmi-two-mass.toml"))

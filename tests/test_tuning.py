@@ -28,7 +28,6 @@ from hevopt.tuning import (
     discrete_check,
     elastic_poly,
     exact_optimum,
-    expm,
     feasible_interval,
     margin,
     model_step,
@@ -236,8 +235,8 @@ def test_result_json_has_required_keys(paper_result, tm):
     out, r = paper_result
     for key in ("f", "feasible_interval"):
         assert key in r["gain"]
-    for key in ("poles", "zeta", "settling_time_s", "step_overshoot", "step_settling_time_s",
-                "peak_hz", "attenuation_db"):
+    for key in ("poles", "elastic_zeta", "pole_damping_min", "settling_time_s",
+                "step_overshoot", "step_settling_time_s", "peak_hz", "attenuation_db"):
         assert key in r["closed_loop"]
     assert "peak_hz" in r["open_loop"]
     assert r["requirements_met"] is True
@@ -260,12 +259,13 @@ def test_settling_time_is_that_of_the_slowest_pole(paper_result):
 
 # --- step response, frequency response, discrete time -----------------------------------------
 
-def test_expm_matches_scipy():
-    sp = pytest.importorskip("scipy.linalg")
-    rng = np.random.default_rng(1)
-    for scale in (1e-3, 1.0, 30.0):
-        M = rng.normal(size=(5, 5)) * scale
-        assert np.allclose(expm(M), sp.expm(M), rtol=1e-10, atol=1e-12)
+def test_zoh_of_a_double_integrator_is_exact():
+    from hevopt.discrete import zoh
+
+    Ts = 0.37
+    Phi, Gam = zoh(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]), Ts)
+    assert np.allclose(Phi, [[1.0, Ts], [0.0, 1.0]], rtol=1e-14, atol=1e-15)
+    assert np.allclose(Gam, [[Ts**2 / 2], [Ts]], rtol=1e-14, atol=1e-15)
 
 
 def test_step_metrics_of_a_pure_second_order_system():
@@ -388,3 +388,104 @@ def test_gain_table_needs_the_fixed_objective(tmp_path, capsys):
     (tmp_path / "p.toml").write_text(text)
     assert main(["solve", str(tmp_path / "p.toml"), "--out", str(tmp_path / "o"), "--quiet"]) == 2
     assert "gain" in capsys.readouterr().err
+
+
+# --- evaluation, names and module layout (architecture issue) ---------------------------------
+
+def test_closed_loop_damping_keys_say_which_damping(paper_result, tm):
+    """``elastic_zeta`` is the elastic mode's a1 / (2 sqrt(a0)); ``pole_damping_min`` the least
+    -Re s / |s| of the poles; no ambiguous ``zeta`` key is left."""
+    out, r = paper_result
+    f = r["gain"]["f"]
+    cl, ol = r["closed_loop"], r["open_loop"]
+    assert "zeta" not in cl and "zeta" not in ol
+    assert cl["elastic_zeta"] == pytest.approx(elastic_poly(tm).zeta(f), rel=1e-12)
+    assert ol["elastic_zeta"] == pytest.approx(elastic_poly(tm).zeta(0.0), rel=1e-12)
+    poles = [complex(*p) for p in cl["poles"]]
+    assert cl["pole_damping_min"] == pytest.approx(min(-s.real / abs(s) for s in poles), rel=1e-12)
+    assert all("zeta" not in v and "elastic_zeta" in v for v in r["vertices"])
+    achieved = json.loads((out / "gains.json").read_text())["achieved"]
+    assert "zeta" not in achieved
+    assert achieved["elastic_zeta"] == pytest.approx(cl["elastic_zeta"], rel=1e-12)
+
+
+def test_chain_check_note_names_this_vehicles_own_modes():
+    """The note gave "28.7 Hz wheel mode" for every vehicle; it now states the chain's poles."""
+    from hevopt.kinds.tuning import solve
+
+    problem = load_problem(PROBLEMS / "fixed-gain-evaluation.toml")
+    stiff = replace(problem, vehicle=problem.vehicle.with_changes(
+        k_Ti=2.0 * problem.vehicle.compliance.k_Ti))
+    cc = solve(stiff).chain_check
+    other = [complex(*p) for p in cc["other_poles"]]
+    pair = max((s for s in other if s.imag > 0), key=lambda s: s.imag)
+    hz = abs(pair) / (2 * math.pi)
+    assert abs(hz - 28.7) > 1.0  # a stiffer tyre moves the chain's mode
+    assert f"{hz:.4g} Hz" in cc["note"]
+    assert "28.7 Hz" not in cc["note"]
+    # other_poles and shuffle_mode together are all the chain's closed-loop poles
+    every = sorted(map(tuple, cc["poles"]))
+    assert sorted(map(tuple, cc["other_poles"] + cc["shuffle_mode"]["poles"])) == every
+
+
+@pytest.mark.parametrize("delay", [0, 1, 2])
+def test_discrete_loop_closes_to_the_delayed_feedback_loop(tm, delay):
+    """``discrete_loop`` is L(z) = C(z) P(z); closing it (u = K y adds: sign +1) gives the poles
+    of the delayed closed loop, for the scalar gain and for a state feedback."""
+    control = pytest.importorskip("control")
+    from hevopt.discrete import delayed_feedback_loop, discrete_loop
+
+    rm = two_mass_relative(tm)
+    Ts = 2e-3
+    cases = [(rm.A, rm.B_T, np.array([[-275.0]]), rm.C_rel),
+             (rm.A, rm.B, np.array([[-300.0, -2.0e4]]), np.eye(2))]
+    for A, B, K, C in cases:
+        L = discrete_loop(A, B, K, C, Ts, delay)
+        assert L.dt == Ts and L.ninputs == L.noutputs == B.shape[1]
+        cl = control.feedback(L, np.eye(B.shape[1]), sign=1)
+        want = np.linalg.eigvals(delayed_feedback_loop(A, B, K, C, Ts, delay))
+        got = np.linalg.eigvals(cl.A)
+        assert np.allclose(np.sort_complex(got), np.sort_complex(want), atol=1e-12)
+        # the loop's DC gain at z = 1 is K times the plant's sampled DC gain
+        assert np.allclose(L(1.0), K @ C @ np.linalg.solve(-A, B), rtol=1e-9)
+
+
+def test_pole_matching_minimises_the_total_distance():
+    """A greedy match in the order of ``s_cont`` takes -2.9 for -2 and leaves -1 for -3; the
+    least total distance matches -1 to -2 and -2.9 to -3."""
+    from hevopt.discrete import match_poles
+
+    Ts = 1e-3
+    s = np.array([-2.9, -1.0, -500.0])
+    z = np.exp(s * Ts)
+    matched, extra = match_poles(z, np.array([-2.0, -3.0]), Ts)
+    assert np.allclose(np.log(matched) / Ts, [-1.0, -2.9], rtol=1e-9)
+    assert np.allclose(np.log(extra) / Ts, [-500.0], rtol=1e-9)
+
+
+def test_requirement_types_do_not_live_in_the_export_format():
+    """tuning and lmi take RegionSpec from hevopt.requirements, not from the gains format;
+    hevopt.gains.RegionSpec stays importable; the CLI's --help imports no scipy or control."""
+    import subprocess
+    import sys
+
+    code = ("import sys, contextlib, io\n"
+            "import hevopt.cli\n"
+            "with contextlib.suppress(SystemExit), contextlib.redirect_stdout(io.StringIO()):\n"
+            "    hevopt.cli.main(['--help'])\n"
+            "assert not {'scipy', 'control'} & set(sys.modules), 'heavy import at --help'\n"
+            "import hevopt.tuning, hevopt.lmi\n"
+            "assert 'hevopt.gains' not in sys.modules, 'tuning/lmi import hevopt.gains'\n"
+            "import hevopt.gains, hevopt.requirements\n"
+            "assert hevopt.gains.RegionSpec is hevopt.requirements.RegionSpec\n")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode == 0, run.stderr
+
+
+def test_gain_tuning_modules_stay_under_700_lines():
+    root = Path(__file__).resolve().parents[1] / "hevopt"
+    for name in ("kinds/tuning.py", "tuning.py", "tuning_nlp.py", "gains.py", "gainsdoc.py",
+                 "evaluation.py", "discrete.py", "response.py", "requirements.py", "lmi.py"):
+        n = len((root / name).read_text().splitlines())
+        assert n <= 700, f"hevopt/{name}: {n} lines"

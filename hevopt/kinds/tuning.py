@@ -56,13 +56,14 @@ Tables::
     spacing = "log"              # or "linear" (default)
 
 Outputs: ``result.json``, ``gains.json`` (see :mod:`hevopt.gains`) and figures.
+
+This module parses the tables, runs the design and writes and summarises the result; the
+evaluation of a gain is :mod:`hevopt.evaluation`, the gains documents :mod:`hevopt.gainsdoc`,
+the parameter box :mod:`hevopt.robustbox`.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import itertools
-import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -72,10 +73,11 @@ import numpy as np
 
 from ..config import Table
 from ..errors import NoSolutionError
-from ..gains import RegionSpec
 from ..params import TwoMassParams, VehicleParams
 from ..problem import Problem, ProblemContext
-from ..tuning import OBJECTIVES, Requirements
+from ..requirements import RegionSpec, Requirements
+from ..robustbox import RobustSpec, VertexSpec, vehicle_leaves
+from ..tuning import OBJECTIVES
 
 __all__ = [
     "gains_for_gain",
@@ -92,66 +94,11 @@ __all__ = [
 
 METHODS = ("root-locus", "lmi")
 _TWO_MASS_KEYS = ("J_d", "J_b", "k_b", "c_b")
-_GROUPS = ("gear_set", "inertia", "compliance")
 _REGION_TYPES = ("half-plane", "sector", "disk")
 
 
 # ---------------------------------------------------------------------------------------------
 # specification
-
-@dataclass(frozen=True)
-class VertexSpec:
-    """One parameter vertex: vehicle changes (absolute, SI) and two-mass factors."""
-
-    label: str
-    vehicle_changes: dict[str, float]
-    two_mass_scales: dict[str, float]
-
-
-@dataclass(frozen=True)
-class RobustSpec:
-    """The parameter box of a robust design."""
-
-    ranges: dict[str, tuple[float, float]]
-    scales: dict[str, tuple[float, float]]
-    include_nominal: bool
-    check_points: int
-
-    def _keys(self) -> tuple[list[tuple[str, str]], list[tuple[float, float]]]:
-        keys = [("abs", k) for k in self.ranges] + [("scale", k) for k in self.scales]
-        bounds = [self.ranges[k] if kind == "abs" else self.scales[k] for kind, k in keys]
-        return keys, bounds
-
-    def corners(self, vehicle: VehicleParams) -> list[VertexSpec]:
-        """Every corner of the box (2^n vertices)."""
-        keys, bounds = self._keys()
-        return [self._vertex(vehicle, keys, c) for c in itertools.product(*bounds)]
-
-    def grid(self, vehicle: VehicleParams) -> list[VertexSpec]:
-        """A ``check_points^n`` grid over the box, for the post-design eigenvalue check."""
-        keys, bounds = self._keys()
-        axes = [np.linspace(lo, hi, self.check_points) for lo, hi in bounds]
-        return [self._vertex(vehicle, keys, c) for c in itertools.product(*axes)]
-
-    @staticmethod
-    def _vertex(vehicle: VehicleParams, keys: list[tuple[str, str]], values: tuple[float, ...]
-                ) -> VertexSpec:
-        """Vehicle parameters become absolute changes (a factor times the nominal value); the
-        two-mass ones stay factors, applied after Eqs. (21)-(24)."""
-        leaves = _vehicle_leaves(vehicle)
-        changes, scales, parts = {}, {}, []
-        for (kind, k), x in zip(keys, values, strict=True):
-            if kind == "abs":
-                changes[k] = float(x)
-                parts.append(f"{k}={x:g}")
-            elif k in leaves:
-                changes[k] = float(x) * leaves[k]
-                parts.append(f"{k} x{x:g}")
-            else:
-                scales[k] = float(x)
-                parts.append(f"{k} x{x:g}")
-        return VertexSpec(label=", ".join(parts), vehicle_changes=changes, two_mass_scales=scales)
-
 
 @dataclass(frozen=True)
 class LmiSpec:
@@ -199,15 +146,6 @@ class TuningSpec:
         return tm.scaled(**scales) if scales else tm
 
 
-def _vehicle_leaves(v: VehicleParams) -> dict[str, float]:
-    out = {}
-    for g in _GROUPS:
-        grp = getattr(v, g)
-        for f in dataclasses.fields(grp):
-            out[f.name] = float(getattr(grp, f.name))
-    return out
-
-
 def _pair(t: Table, key: str) -> tuple[float, float]:
     lo, hi = t.numbers(key, length=2, positive=True)
     if not lo <= hi:
@@ -216,8 +154,9 @@ def _pair(t: Table, key: str) -> tuple[float, float]:
 
 
 def _parse_requirements(t: Table) -> Requirements:
-    rq = t.table("requirements")
-    assert rq is not None
+    rq = t.table("requirements")  # required: raises when absent
+    if rq is None:  # never without a default; narrows the type (was an assert)
+        raise t.missing("requirements")
     mp = rq.number("max_overshoot", positive=True)
     if mp >= 1.0:
         raise rq.error("max_overshoot", mp, "a fraction in (0, 1) is expected, e.g. 0.05 for 5 %")
@@ -247,7 +186,7 @@ def _parse_robust(t: Table, v: VehicleParams) -> RobustSpec | None:
     rb = t.table("robust", None)
     if rb is None:
         return None
-    leaves = _vehicle_leaves(v)
+    leaves = vehicle_leaves(v)
     include = rb.boolean("include_nominal", True)
     points = rb.integer("check_points", 3, lo=2, hi=9)
     ranges: dict[str, tuple[float, float]] = {}
@@ -368,7 +307,7 @@ def _parse_loci(t: Table, v: VehicleParams, method: str, lmi: LmiSpec | None,
             if par == "f":
                 raise lt.error("scale", [a, b], "range = [low, high] for f")
             nominal = (getattr(tm, par) if par in _TWO_MASS_KEYS
-                       else _vehicle_leaves(v)[par])
+                       else vehicle_leaves(v)[par])
             lo, hi = a * nominal, b * nominal
             if hi <= lo:
                 raise lt.error("scale", [a, b], "low < high")
@@ -468,25 +407,6 @@ class TuningResult:
 # ---------------------------------------------------------------------------------------------
 # solving
 
-def _poles(p: Any) -> list[list[float]]:
-    return [[float(complex(z).real), float(complex(z).imag)] for z in p]
-
-
-_BOUNDARY_RTOL = 1e-9
-"""A pole on a region's boundary (as min-gain puts it) counts as inside within 1e-9 |s|."""
-
-
-def _pole_summary(poles: np.ndarray, regions: tuple[RegionSpec, ...]) -> dict[str, Any]:
-    from ..tuning import pole_damping, regions_met
-
-    sig = float(-np.max(poles.real))
-    return {"poles": _poles(poles),
-            "min_damping": float(min(pole_damping(complex(s)) for s in poles)),
-            "settling_time_s": 4.0 / sig if sig > 0 else None,
-            "max_natural_hz": float(np.max(np.abs(poles))) / (2 * math.pi),
-            "requirements_met": bool(regions_met(poles, regions, rtol=_BOUNDARY_RTOL))}
-
-
 def _vertex_models(problem: Problem, spec: TuningSpec
                    ) -> list[tuple[str, VehicleParams, dict[str, float]]]:
     """``(label, vehicle, two-mass scales)`` of the design vertices, nominal first."""
@@ -499,116 +419,6 @@ def _vertex_models(problem: Problem, spec: TuningSpec
     return out
 
 
-def _requirement_table(req: Requirements, zeta: float, pole_zeta: float, sigma: float,
-                       modulus: float, f: float | None) -> dict[str, Any]:
-    from ..tuning import damping_to_overshoot
-
-    rows: dict[str, Any] = {
-        "max_overshoot": {"required": req.max_overshoot,
-                          "achieved": damping_to_overshoot(zeta),
-                          "met": zeta >= req.zeta_overshoot * (1 - 1e-12)},
-        "max_settling_time_s": {"required": req.max_settling_time_s,
-                                "achieved": 4.0 / sigma if sigma > 0 else None,
-                                "met": sigma >= req.sigma_min * (1 - 1e-12)},
-    }
-    if req.min_damping is not None:
-        rows["min_damping"] = {"required": req.min_damping, "achieved": zeta,
-                               "met": zeta >= req.min_damping * (1 - 1e-12)}
-    if req.max_natural_hz is not None:
-        hz = modulus / (2 * math.pi)
-        rows["max_natural_hz"] = {"required": req.max_natural_hz, "achieved": hz,
-                                  "met": hz <= req.max_natural_hz * (1 + 1e-12)}
-    if req.max_gain is not None and f is not None:
-        rows["max_gain"] = {"required": req.max_gain, "achieved": f,
-                            "met": f <= req.max_gain * (1 + 1e-12)}
-    rows["mapping"] = {"overshoot_to_damping": req.zeta_overshoot, "zeta_min": req.zeta_min,
-                       "sigma_min": req.sigma_min, "pole_damping_min": pole_zeta,
-                       "note": "requirements are met by the elastic poles' regions (overshoot "
-                               "-> damping sector, settling -> 4/t_s half-plane); the step "
-                               "metrics below are measured, not the criterion"}
-    return rows
-
-
-def _step_block(rm: Any, K: np.ndarray, on_T: bool) -> tuple[dict[str, Any], dict[str, Any]]:
-    from ..tuning import model_step, step_metrics
-
-    out, plot = {}, {}
-    for name in ("differential", "body"):
-        t, y, yf = model_step(*rm.step_system(K, name, on_T=on_T))
-        sm = step_metrics(t, y, yf)
-        out[name] = sm.to_dict()
-        idx = np.unique(np.linspace(0, t.size - 1, 800).astype(int))
-        plot[name] = {"t": t[idx], "y": y[idx], "y_final": yf}
-    return out, plot
-
-
-def _bode_block(rm: Any, K: np.ndarray, on_T: bool, band: tuple[float, float]
-                ) -> tuple[dict[str, Any], dict[str, Any]]:
-    from ..tuning import response_peak, speed_response
-
-    freq = np.geomspace(0.3, 60.0, 500)
-    zero = np.zeros_like(K)
-    op = rm.step_system(zero, "differential", on_T=on_T)
-    cl = rm.step_system(K, "differential", on_T=on_T)
-    g_open, g_closed = speed_response(*op, freq), speed_response(*cl, freq)
-    pk_o = response_peak(*op, band)
-    pk_c = response_peak(*cl, band)
-    bode = {"freq_hz": freq, "open_gain": np.abs(g_open), "closed_gain": np.abs(g_closed),
-            "open_phase_deg": np.unwrap(np.angle(g_open)) * 180 / math.pi,
-            "closed_phase_deg": np.unwrap(np.angle(g_closed)) * 180 / math.pi}
-    return {"open": pk_o, "closed": pk_c}, bode
-
-
-def _discrete_block(models: list[Any], labels: list[str], K: np.ndarray, C: np.ndarray,
-                    on_T: bool, regions: tuple[RegionSpec, ...], Ts: float, delay: int
-                    ) -> dict[str, Any]:
-    from ..tuning import discrete_check
-
-    checks = []
-    for lb, rm in zip(labels, models, strict=True):
-        B = rm.B_T if on_T else rm.B
-        s_cont = np.linalg.eigvals(rm.A + B @ K @ C)
-        d = discrete_check(rm.A, B, K, C, s_cont, regions, Ts, delay)
-        checks.append(_jsonable({"vertex": lb, **d.to_dict(),
-                                 "continuous_poles": _poles(s_cont)}))
-    nominal = checks[0]
-    return {"sample_time_s": Ts, "delay_samples": delay,
-            "poles_z": nominal["poles_z"], "poles_s": nominal["poles_s"],
-            "extra_poles_z": nominal["extra_poles_z"],
-            "stable": all(c["stable"] for c in checks),
-            "requirements_met": all(c["requirements_met"] for c in checks),
-            "method": "plant discretised exactly with a zero-order hold; the controller uses "
-                      f"the measurement of {delay} sample(s) before; elastic poles matched to "
-                      "the continuous ones, the rest come from the delay line",
-            "vertices": checks}
-
-
-def _robust_grid(problem: Problem, spec: TuningSpec, make_model: Any, K: np.ndarray,
-                 on_T: bool, C: np.ndarray, regions: tuple[RegionSpec, ...]
-                 ) -> dict[str, Any] | None:
-    from ..tuning import region_violation
-
-    if spec.robust is None:
-        return None
-    worst, worst_label, met = -math.inf, "", True
-    pts = spec.robust.grid(problem.vehicle)
-    for vs in pts:
-        rm = make_model(problem.vehicle.with_changes(**vs.vehicle_changes), vs.two_mass_scales)
-        B = rm.B_T if on_T else rm.B
-        poles = np.linalg.eigvals(rm.A + B @ K @ C)
-        viol = max(region_violation(complex(s), r) for s in poles for r in regions)
-        if viol > worst:
-            worst, worst_label = viol, vs.label
-        met = met and viol <= 0
-    return {"ranges": {k: list(v) for k, v in spec.robust.ranges.items()},
-            "scales": {k: list(v) for k, v in spec.robust.scales.items()},
-            "include_nominal": spec.robust.include_nominal,
-            "grid_points": len(pts), "grid_requirements_met": bool(met),
-            "grid_worst_violation": worst, "grid_worst_point": worst_label,
-            "note": "the design holds at the vertices by construction; the parameters enter "
-                    "the model non-affinely, so the box interior is checked on a grid"}
-
-
 def solve(problem: Problem, *, progress: bool = False) -> TuningResult:
     """Tune the gain; raises :class:`~hevopt.errors.NoSolutionError` when none exists."""
     spec: TuningSpec = problem.spec
@@ -618,9 +428,11 @@ def solve(problem: Problem, *, progress: bool = False) -> TuningResult:
 
 
 def _solve_root_locus(problem: Problem, spec: TuningSpec) -> TuningResult:
-    from ..analysis import peak_band, resonance_peak
-    from ..lmi import chain_relative, two_mass_relative
-    from ..tuning import elastic_poly, feasible_interval, pole_damping, tune_gain
+    from ..evaluation import chain_check, evaluate_scalar, robust_grid
+    from ..gainsdoc import scalar_gains
+    from ..lmi import two_mass_relative
+    from ..margins import scalar_loop
+    from ..tuning import elastic_poly, feasible_interval, tune_gain
 
     t0 = time.perf_counter()
     req = spec.requirements
@@ -646,84 +458,42 @@ def _solve_root_locus(problem: Problem, spec: TuningSpec) -> TuningResult:
                  "infeasible_reason": why}
         t_stats = {}
     t1 = time.perf_counter()
-    tm = spec.two_mass
-    rm = two_mass_relative(tm)
-    K = rm.relative_speed_gain(f)  # 1 x 2 on B_T: T_fb = -f w_rel
-    ep = elastic_poly(tm)
-    poles = np.linalg.eigvals(rm.A + rm.B_T @ K)  # numpy, independent of the CasADi path
-    summ = _pole_summary(poles, regions)
-    vertex_rows, models = [], []
-    for lb, tmv in tms:
-        rmv = two_mass_relative(tmv)
-        models.append(rmv)
-        pv = np.linalg.eigvals(rmv.A + rmv.B_T @ K)
-        row = {"label": lb, "two_mass": dataclasses.asdict(tmv), **_pole_summary(pv, regions),
-               "zeta": elastic_poly(tmv).zeta(f)}
-        vertex_rows.append(row)
-    met = all(r["requirements_met"] for r in vertex_rows)
-    band = peak_band(tm)
-    pk_o = resonance_peak(tm, 0.0, band_hz=band)
-    pk_c = resonance_peak(tm, f, band_hz=band)
-    step, step_plot = _step_block(rm, K, on_T=True)
-    _, bode = _bode_block(rm, K, True, band)
-    disc = _discrete_block(models, [lb for lb, _ in tms], np.array([[-f]]), rm.C_rel, True,
-                           regions, spec.sample_time_s, spec.delay_samples)
+    ev = evaluate_scalar(req, spec.two_mass, tms, f, spec.sample_time_s, spec.delay_samples)
+    ep, K, poles, vertex_rows = ev["elastic"], ev["K"], ev["poles"], ev["vertices"]
     # the two-mass design on the full torsional chain, through the pure ring split
-    ch = chain_relative(problem.vehicle, inputs="differential")
-    ch_poles = np.linalg.eigvals(ch.closed_loop_f(f))
-    ch_open = np.linalg.eigvals(ch.A)
-    shuffle = sorted(ch_poles, key=lambda s: min(abs(s - p) for p in poles))[:2]
-    chain_check = {"open_loop_poles": _poles(ch_open), **_pole_summary(ch_poles, regions),
-                   "shuffle_mode": _pole_summary(np.array(shuffle), regions),
-                   "note": "the tuned f applied to the torsional chain (motors torque-"
-                           "controlled, carrier free) as a pure ring torque; informative, the "
-                           "design model is the two-mass model. shuffle_mode: the chain's pole "
-                           "pair nearest the two-mass closed-loop poles; the chain's other "
-                           "modes (damper, 28.7 Hz wheel mode) are barely moved by f"}
-    closed = {"f": f, "poles": summ["poles"], "zeta": ep.zeta(f),
-              "pole_damping_min": summ["min_damping"],
-              "settling_time_s": summ["settling_time_s"],
-              "natural_hz": ep.wn / (2 * math.pi), "max_pole_hz": summ["max_natural_hz"],
-              "step_overshoot": step["differential"]["overshoot"],
-              "step_settling_time_s": step["differential"]["settling_time_s"],
-              "step": step,
-              "peak_hz": pk_c.freq_hz, "peak_gain": pk_c.gain,
-              "attenuation_db": 20 * math.log10(pk_o.gain / pk_c.gain)}
-    open_loop = {"poles": _poles(ep.poles(0.0)), "zeta": ep.zeta(0.0),
-                 "settling_time_s": 4.0 / ep.sigma_slow(0.0), "peak_hz": pk_o.freq_hz,
-                 "peak_gain": pk_o.gain, "peak_band_hz": list(band),
-                 "undamped_mode_hz": ep.wn / (2 * math.pi)}
+    chain = chain_check(problem.vehicle, f, poles, regions)
     gain = {**tuned, "K": K, "units": "N m s/rad",
             "fastest_settling_time_s": 4.0 / min(elastic_poly(t).wn for _, t in tms),
             "f_critical_damping": ep.f_of(2 * ep.wn)}
     requirements = {**req.to_dict(), "regions": [r.to_dict() for r in regions],
-                    "table": _requirement_table(req, min(r["zeta"] for r in vertex_rows),
-                                                min(r["min_damping"] for r in vertex_rows),
-                                                min(elastic_poly(t).sigma_slow(f) for _, t in tms),
-                                                max(elastic_poly(t).modulus_max(f) for _, t in tms),
-                                                f)}
-    robust = _robust_grid(problem, spec,
-                          lambda v, sc: two_mass_relative(spec.two_mass_of(v, sc)),
-                          np.array([[-f]]), True, rm.C_rel, regions)
+                    "table": ev["table"]}
+    robust = robust_grid(spec.robust, problem.vehicle,
+                         lambda v, sc: two_mass_relative(spec.two_mass_of(v, sc)),
+                         np.array([[-f]]), True, ev["model"].C_rel, regions)
     loci, loci_plot = _loci(problem, spec, f=f, K=None)
     # root locus of f for Figs. 22-24
     f_hi = max(2.5 * (interval[1] if interval else f), 2.0 * f, 10.0)
     fs = np.concatenate([np.linspace(0, f_hi, 600), [ep.f_of(2 * ep.wn)]])
     fs.sort()
     locus = np.array([ep.poles(x) for x in fs])
-    plot = {"bode": bode, "step": step_plot,
+    plot = {"bode": ev["bode"], "step": ev["step_plot"],
             "locus": {"f": fs, "poles": locus, "f_chosen": f,
                       "interval": interval, "poles_chosen": poles,
                       "vertex_poles": [np.array([[*p] for p in r["poles"]]) for r in vertex_rows]},
-            "requirements": req, "loci": loci_plot, "pole_damping_min": summ["min_damping"]}
+            "requirements": req, "loci": loci_plot,
+            "pole_damping_min": ev["closed"]["pole_damping_min"]}
     stats = {**t_stats, "tuning_s": t1 - t0, "wall_time_s": time.perf_counter() - t0}
-    result_core = dict(gain=gain, closed=closed, disc=disc, met=met, req=req, regions=regions)
-    gains = _gains_scalar(problem, spec, tms, result_core, pole_damping)
+    met = ev["met"]
+    gains = scalar_gains(problem, spec, tms, dict(gain=gain, closed=ev["closed"],
+                                                  disc=ev["discrete"], met=met, regions=regions))
+    margins, plot["loop"] = scalar_loop(spec.two_mass, f, spec.sample_time_s, spec.delay_samples)
+    closed = {**ev["closed"], "margins": margins}
     return TuningResult(problem=problem, status="solved", method="root-locus", gain=gain,
-                        open_loop=open_loop, closed_loop=closed, requirements=requirements,
-                        requirements_met=bool(met), discrete=disc, vertices=vertex_rows,
-                        robust=robust, chain_check=chain_check, lmi=None, loci=loci,
-                        gains=gains, plot=plot, stats=stats)
+                        open_loop=ev["open_loop"], closed_loop=closed,
+                        requirements=requirements, requirements_met=bool(met),
+                        discrete=ev["discrete"], vertices=vertex_rows, robust=robust,
+                        chain_check=chain, lmi=None, loci=loci, gains=gains, plot=plot,
+                        stats=stats)
 
 
 def _loci(problem: Problem, spec: TuningSpec, *, f: float, K: np.ndarray | None
@@ -742,11 +512,15 @@ def _loci(problem: Problem, spec: TuningSpec, *, f: float, K: np.ndarray | None
 
 def _solve_lmi(problem: Problem, spec: TuningSpec) -> TuningResult:
     from ..analysis import peak_band
+    from ..evaluation import evaluate_state_feedback, robust_grid
+    from ..gainsdoc import gain_units, lmi_gains
     from ..lmi import chain_relative, regional_state_feedback, two_mass_relative
+    from ..margins import state_feedback_loops
 
     t0 = time.perf_counter()
     lmi = spec.lmi
-    assert lmi is not None
+    if lmi is None:
+        raise ValueError("method = \"lmi\" needs the [lmi] options (TuningSpec.lmi)")
     req = spec.requirements
     regions = (req.regions() if lmi.requirement_regions else ()) + lmi.regions
     verts = _vertex_models(problem, spec)
@@ -767,55 +541,26 @@ def _solve_lmi(problem: Problem, spec: TuningSpec) -> TuningResult:
     t1 = time.perf_counter()
     K = res.K
     rm = models[0]
-    n = rm.A.shape[0]
-    eye = np.eye(n)
-    vertex_rows = []
-    for lb, m, p in zip(labels, models, res.poles, strict=True):
-        # re-verify here as well, on each vertex's own model (numpy eigenvalues)
-        pv = np.linalg.eigvals(m.A + m.B @ K)
-        assert np.allclose(np.sort_complex(pv), np.sort_complex(p))
-        vertex_rows.append({"label": lb, **_pole_summary(pv, regions)})
-    met = all(r["requirements_met"] for r in vertex_rows)
-    summ = vertex_rows[0]
-    band = peak_band(spec.two_mass)
-    pk, bode = _bode_block(rm, K, False, band)
-    step, step_plot = _step_block(rm, K, on_T=False)
-    disc = _discrete_block(models, labels, K, eye, False, regions, spec.sample_time_s,
-                           spec.delay_samples)
-    open_poles = np.linalg.eigvals(rm.A)
-    from ..tuning import pole_damping
-
-    closed = {"poles": summ["poles"], "zeta": summ["min_damping"],
-              "pole_damping_min": summ["min_damping"],
-              "settling_time_s": summ["settling_time_s"], "max_pole_hz": summ["max_natural_hz"],
-              "step_overshoot": step["differential"]["overshoot"],
-              "step_settling_time_s": step["differential"]["settling_time_s"], "step": step,
-              "peak_hz": pk["closed"][0], "peak_gain": pk["closed"][1],
-              "attenuation_db": 20 * math.log10(pk["open"][1] / pk["closed"][1])}
-    sig_o = float(-np.max(open_poles.real))
-    open_loop = {"poles": _poles(open_poles),
-                 "zeta": float(min(pole_damping(complex(s)) for s in open_poles)),
-                 "settling_time_s": 4.0 / sig_o, "peak_hz": pk["open"][0],
-                 "peak_gain": pk["open"][1], "peak_band_hz": list(band)}
-    gain = {"f": None, "feasible_interval": None, "K": K, "K_units": _k_units(rm),
+    ev = evaluate_state_feedback(req, regions, models, labels, K, res.poles,
+                                 peak_band(spec.two_mass), spec.sample_time_s,
+                                 spec.delay_samples)
+    vertex_rows, met = ev["vertices"], ev["met"]
+    gain = {"f": None, "feasible_interval": None, "K": K, "K_units": gain_units(rm),
             "states": list(rm.states), "inputs": list(rm.inputs),
             "gain_bound": res.gain_bound, "gain_norm": res.gain_norm,
             "gain_norm_definition": "||K W||_2, W = diag(1/w_i for twists, 1 for rates): "
                                     "every entry in N m s/rad",
             "objective": "min-gain (bound on the gain norm)"}
     requirements = {**req.to_dict(), "regions": [r.to_dict() for r in regions],
-                    "table": _requirement_table(
-                        req, min(r["min_damping"] for r in vertex_rows),
-                        min(r["min_damping"] for r in vertex_rows),
-                        min(4.0 / r["settling_time_s"] for r in vertex_rows),
-                        max(r["max_natural_hz"] for r in vertex_rows) * 2 * math.pi, None)}
+                    "table": ev["table"]}
     if not lmi.requirement_regions:
         requirements["table"]["note"] = "requirement_regions = false: only [[lmi.regions]] apply"
-    robust = _robust_grid(problem, spec, make_model, K, False, eye, regions)
+    robust = robust_grid(spec.robust, problem.vehicle, make_model, K, False,
+                         np.eye(rm.A.shape[0]), regions)
     loci, loci_plot = _loci(problem, spec, f=0.0, K=K)
-    plot = {"bode": bode, "step": step_plot, "requirements": req, "regions": regions,
+    plot = {"bode": ev["bode"], "step": ev["step_plot"], "requirements": req, "regions": regions,
             "lmi_poles": [(lb, p) for lb, p in zip(labels, res.poles, strict=True)],
-            "open_poles": open_poles, "loci": loci_plot, "model": rm.name}
+            "open_poles": ev["open_poles"], "loci": loci_plot, "model": rm.name}
     stats = {"lmi": res.stats, "tuning_s": t1 - t0, "wall_time_s": time.perf_counter() - t0}
     lmi_block = {**res.to_dict(), "model": rm.name, "inputs": lmi.inputs,
                  "tighten": lmi.tighten, "relative_states": list(rm.states),
@@ -825,248 +570,20 @@ def _solve_lmi(problem: Problem, spec: TuningSpec) -> TuningResult:
                      "with both motors torque-controlled, and the crank angle) span ker P, "
                      "which the dynamics leave invariant, so they are neither fed back nor "
                      "moved")}
-    core = dict(gain=gain, closed=closed, disc=disc, met=met, req=req, regions=regions,
+    core = dict(gain=gain, closed=ev["closed"], disc=ev["discrete"], met=met, regions=regions,
                 lmi=res, model=rm, labels=labels)
-    gains = _gains_lmi(problem, spec, verts, core)
+    gains = lmi_gains(problem, spec, verts, core)
+    # the loop broken at each motor input in turn, the others closed, on the nominal model
+    margins, plot["loop"] = state_feedback_loops(rm.A, rm.B, K, spec.sample_time_s,
+                                                 spec.delay_samples, rm.inputs)
+    closed = {**ev["closed"], "margins": margins}
     return TuningResult(problem=problem, status="solved", method="lmi", gain=gain,
-                        open_loop=open_loop, closed_loop=closed, requirements=requirements,
-                        requirements_met=bool(met), discrete=disc, vertices=vertex_rows,
+                        open_loop=ev["open_loop"], closed_loop=closed,
+                        requirements=requirements, requirements_met=bool(met),
+                        discrete=ev["discrete"], vertices=vertex_rows,
                         robust=robust, chain_check=None, lmi=lmi_block, loci=loci,
                         gains=gains, plot=plot, stats=stats)
 
-
-def _k_units(rm: Any) -> list[list[str]]:
-    return [[f"{iu}/({su})".replace("N m/(rad/s)", "N m s/rad").replace("N m/(rad)", "N m/rad")
-             for su in rm.state_units] for iu in rm.input_units]
-
-
-# ---------------------------------------------------------------------------------------------
-# gains.json
-
-_SIGNALS = {
-    "w_rel": ("rad/s", "theta_d_dot - theta_b_dot: the differential's speed minus the body's "
-                       "(wheels' rolling speed, theta_b = x / r_w), at the differential",
-              "positive when the differential turns faster than the body (drive twist "
-              "increasing)"),
-    "phi_b": ("rad", "theta_d - theta_b: twist of the half-shafts and tyres in series, at the "
-                     "differential", "positive in drive"),
-    "phi_Dp": ("rad", "theta_e - theta_pc: torsional damper twist, engine side minus carrier",
-               "positive when the engine leads the carrier"),
-    "phi_Ds": ("rad", "theta_r / eta - theta_w: half-shaft twist, differential minus wheels",
-               "positive in drive"),
-    "phi_Ti": ("rad", "theta_w - theta_b: tyre twist, wheel minus body", "positive in drive"),
-    "dphi_Dp": ("rad/s", "d/dt phi_Dp = w_e - w_pc", "positive when the engine turns faster"),
-    "dphi_Ds": ("rad/s", "d/dt phi_Ds = w_r / eta - w_w", "positive when the differential "
-                                                          "turns faster than the wheels"),
-    "dphi_Ti": ("rad/s", "d/dt phi_Ti = w_w - w_b", "positive when the wheels turn faster "
-                                                    "than the body"),
-    "T_fb": ("N m", "torque added to the torque demand at the differential (T' = T + T_fb; "
-                    "T_fb = -dT of Eqs. 31-32)", "positive drives the vehicle forward"),
-    "T_MG1": ("N m", "torque correction added to MG1's reference, on the small sun S1",
-              "positive in MG1's positive rotation sense (Eq. 14)"),
-    "T_MG2": ("N m", "torque correction added to MG2's reference, on the large sun S2",
-              "positive in MG2's positive rotation sense (Eq. 14)"),
-}
-
-
-def _signal(name: str) -> Any:
-    from ..gains import Signal
-
-    units, definition, sign = _SIGNALS[name]
-    return Signal(name=name, units=units, definition=definition, sign=sign)
-
-
-def _discrete_controller(K: np.ndarray, Ts: float, delay: int) -> Any:
-    """``u[k] = K y[k - delay]`` as a state-space difference equation (a delay line)."""
-    from ..gains import Discrete, StateSpace, TransferFunction
-
-    p_out, p_in = K.shape
-    n = p_in * delay
-    A = np.zeros((n, n))
-    for j in range(1, delay):
-        A[p_in * j:p_in * (j + 1), p_in * (j - 1):p_in * j] = np.eye(p_in)
-    B = np.zeros((n, p_in))
-    C = np.zeros((p_out, n))
-    if delay == 0:
-        D = K.copy()
-    else:
-        B[:p_in, :] = np.eye(p_in)
-        C[:, p_in * (delay - 1):] = K
-        D = np.zeros((p_out, p_in))
-
-    def mat(M: np.ndarray) -> tuple[tuple[float, ...], ...]:
-        return tuple(tuple(float(x) for x in row) for row in M)
-
-    tf = None
-    if (p_in, p_out) == (1, 1):
-        tf = TransferFunction(num=tuple([0.0] * delay + [float(K[0, 0])]), den=(1.0,))
-    lag = f"y[k-{delay}]" if delay else "y[k]"
-    if (p_in, p_out) == (1, 1):
-        eq = f"u[k] = {float(K[0, 0])!r} * {lag}"  # float: a numpy scalar's repr is np.float64(...)
-    else:
-        eq = (f"u[k] = gain @ {lag}"
-              " (state space: u[k] = C x[k] + D y[k]; x[k+1] = A x[k] + B y[k])")
-    return Discrete(
-        sample_time_s=float(Ts), delay_samples=int(delay),
-        method=(f"static gain sampled every {Ts:g} s; the output computed from the measurement "
-                f"of sample k is applied at sample k+{delay} and held (zero-order hold)"),
-        state_space=StateSpace(A=mat(A), B=mat(B), C=mat(C), D=mat(D),
-                               x0=tuple([0.0] * n)),
-        transfer_function=tf, difference_equation=eq)
-
-
-def _actuation(v: VehicleParams, location: str, n_out: int) -> Any:
-    from ..gains import Actuation, RippleSplit
-    from ..lmi import ripple_coefficients
-    from ..models.gearset import ring_torque_split
-
-    g = v.gear_set
-    s1, s2 = (float(x) for x in ring_torque_split()(g.i01, g.i02))
-    k1, k2 = ripple_coefficients(g.i01, g.i02)
-    if location == "differential":
-        to_motors = ((s1 / g.eta,) * n_out, (s2 / g.eta,) * n_out)
-    else:
-        to_motors = tuple(tuple(1.0 if i == j else 0.0 for j in range(n_out)) for i in range(2))
-    return Actuation(
-        output_location=location, motors=("MG1", "MG2"), to_motors=to_motors,
-        eta=float(g.eta), ring_factor=1.0 / float(g.eta),
-        motor_split_per_ring_torque=(s1, s2), i01=float(g.i01), i02=float(g.i02),
-        motor_torque_limits_nm=(float(v.mg1.peak_torque_nm), float(v.mg2.peak_torque_nm)),
-        ripple_compensation=RippleSplit(
-            k1=k1, k2=k2, law="dT_MG1 = k1 dT_E, dT_MG2 = k2 dT_E cancel an engine torque "
-                             "ripple dT_E at the carrier (Eqs. 19-20, k1 = i02/(i01 - i02))"))
-
-
-_TM_UNITS = {"J_d": "kg m^2", "J_b": "kg m^2", "k_b": "N m/rad", "c_b": "N m s/rad"}
-
-
-def _model_info(problem: Problem, name: str, params: dict[str, float],
-                vertices: list[tuple[str, dict[str, float]]]) -> Any:
-    from ..gains import ModelInfo, Vertex, parameters_digest
-    from ..rootlocus import parameter_units
-
-    units = {k: _TM_UNITS.get(k) or parameter_units(k) for k in params}
-    return ModelInfo(name=name, vehicle=problem.vehicle.name,
-                     vehicle_digest=problem.vehicle.digest(), parameters=params,
-                     parameter_units=units, parameters_digest=parameters_digest(params),
-                     vertices=tuple(Vertex(label=lb, parameters=p) for lb, p in vertices))
-
-
-def _requirements_info(req: Requirements, regions: tuple[RegionSpec, ...]) -> Any:
-    from ..gains import RequirementsInfo
-
-    return RequirementsInfo(max_overshoot=req.max_overshoot,
-                            max_settling_time_s=req.max_settling_time_s,
-                            min_damping=req.min_damping, max_natural_hz=req.max_natural_hz,
-                            max_gain=req.max_gain, regions=tuple(regions))
-
-
-def _header(problem: Problem, spec: TuningSpec, extra: tuple[str, ...]) -> dict[str, Any]:
-    from .. import __version__
-    from ..gains import SCHEMA_VERSION, Generator, ProblemInfo, utc_now, versions
-
-    return dict(schema_version=SCHEMA_VERSION, format="hevopt-gains", created_utc=utc_now(),
-                generator=Generator(name="hevopt", version=__version__,
-                                    versions=versions(*extra)),
-                problem=ProblemInfo(name=problem.name, file=problem.file.name,
-                                    kind="gain-tuning", method=spec.method,
-                                    objective=spec.objective))
-
-
-def _jsonable(x: Any) -> Any:
-    from ..results import to_jsonable
-
-    return to_jsonable(x)
-
-
-def _achieved_common(core: dict[str, Any]) -> dict[str, Any]:
-    """The ``achieved`` entries every gains file has (see the schema)."""
-    closed, disc = core["closed"], core["disc"]
-    return {
-        "requirements_met": bool(core["met"]),
-        "poles": closed["poles"], "min_damping": closed["pole_damping_min"],
-        "settling_time_s": closed["settling_time_s"],
-        "discrete_requirements_met": bool(disc["requirements_met"]),
-        "discrete_poles_z": _jsonable(disc["poles_z"]),
-        "discrete_poles_s": _jsonable(disc["poles_s"]),
-    }
-
-
-def _gains_scalar(problem: Problem, spec: TuningSpec, tms: list[tuple[str, TwoMassParams]],
-                  core: dict[str, Any], pole_damping: Any) -> Any:
-    from ..gains import Controller, Gains
-
-    f = float(core["gain"]["f"])
-    closed = core["closed"]
-    ctl = Controller(
-        type="relative-speed-feedback",
-        law="T_fb = -f (theta_d_dot - theta_b_dot): Eq. (31) dT = f (w_d - w_b) subtracted "
-            "from the torque at the differential, Eq. (32) T' = T - dT",
-        inputs=(_signal("w_rel"),), outputs=(_signal("T_fb"),),
-        gain=((-f,),), gain_units=(("N m s/rad",),), f=f)
-    nominal = {k: float(v) for k, v in dataclasses.asdict(spec.two_mass).items()}
-    verts = ([(lb, {k: float(x) for k, x in dataclasses.asdict(t).items()}) for lb, t in tms[1:]]
-             if spec.robust is not None else [])
-    achieved = {
-        **_achieved_common(core),
-        "zeta": closed["zeta"], "feasible_interval": core["gain"]["feasible_interval"],
-        "step_overshoot": closed["step_overshoot"],
-        "step_settling_time_s": closed["step_settling_time_s"],
-        "attenuation_db": closed["attenuation_db"], "peak_hz": closed["peak_hz"],
-    }
-    return Gains(**_header(problem, spec, ()),
-                 model=_model_info(problem, "two-mass", nominal, verts), controller=ctl,
-                 actuation=_actuation(problem.vehicle, "differential", 1),
-                 discrete=_discrete_controller(np.array([[-f]]), spec.sample_time_s,
-                                               spec.delay_samples),
-                 requirements=_requirements_info(spec.requirements, core["regions"]),
-                 achieved=_jsonable(achieved))
-
-
-def _gains_lmi(problem: Problem, spec: TuningSpec,
-               verts: list[tuple[str, VehicleParams, dict[str, float]]],
-               core: dict[str, Any]) -> Any:
-    from ..gains import Controller, Gains
-    from ..models.driveline import CHAIN_PARAMS, chain_param_vector
-
-    rm, res = core["model"], core["lmi"]
-    K = res.K
-    closed = core["closed"]
-    chain = rm.name == "torsional-chain"
-    ctl = Controller(
-        type="state-feedback",
-        law=("u = K z on the relative states z = [" + ", ".join(rm.states) + "] (regional "
-             "pole placement by LMIs; rigid-body motions are not fed back)"),
-        inputs=tuple(_signal(s) for s in rm.states),
-        outputs=tuple(_signal(s) for s in rm.inputs),
-        gain=tuple(tuple(float(x) for x in row) for row in K),
-        gain_units=tuple(tuple(u) for u in _k_units(rm)), f=None)
-
-    def params_of(v: VehicleParams, sc: dict[str, float]) -> dict[str, float]:
-        if chain:
-            return {k: float(x) for k, x in zip(CHAIN_PARAMS, chain_param_vector(v),
-                                                strict=True)}
-        return {k: float(x) for k, x in dataclasses.asdict(spec.two_mass_of(v, sc)).items()}
-
-    nominal = (params_of(problem.vehicle, {}) if chain else
-               {k: float(x) for k, x in dataclasses.asdict(spec.two_mass).items()})
-    vlist = ([(lb, params_of(v, sc)) for lb, v, sc in verts if lb != "nominal"]
-             if spec.robust is not None else [])
-    achieved = {
-        **_achieved_common(core),
-        "gain_bound": res.gain_bound, "gain_norm": res.gain_norm,
-        "vertices": len(core["labels"]),
-        "step_overshoot": closed["step_overshoot"],
-        "step_settling_time_s": closed["step_settling_time_s"],
-        "attenuation_db": closed["attenuation_db"],
-    }
-    location = "motors" if rm.inputs == ("T_MG1", "T_MG2") else "differential"
-    return Gains(**_header(problem, spec, ("cvxpy", "clarabel")),
-                 model=_model_info(problem, rm.name, nominal, vlist), controller=ctl,
-                 actuation=_actuation(problem.vehicle, location, K.shape[0]),
-                 discrete=_discrete_controller(K, spec.sample_time_s, spec.delay_samples),
-                 requirements=_requirements_info(spec.requirements, core["regions"]),
-                 achieved=_jsonable(achieved))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1117,8 +634,10 @@ def summary(result: TuningResult) -> str:
                      f"{len(result.vertices)} vertex/vertices")
     ps = ", ".join(f"{p[0]:.4g}{p[1]:+.4g}j" for p in cl["poles"])
     ts = cl["settling_time_s"]
-    lines.append(f"  closed-loop poles {ps}; zeta {cl['zeta']:.4g}, settling "
-                 f"{ts:.4g} s" if ts is not None else f"  closed-loop poles {ps}")
+    zeta = (f"elastic-mode zeta {cl['elastic_zeta']:.4g}" if "elastic_zeta" in cl
+            else f"least pole damping {cl['pole_damping_min']:.4g}")
+    lines.append(f"  closed-loop poles {ps}; {zeta}, settling {ts:.4g} s" if ts is not None
+                 else f"  closed-loop poles {ps}; {zeta}")
     sts = cl["step_settling_time_s"]
     lines.append(f"  step of G_a: overshoot {cl['step_overshoot']:.4g} (past the final value, "
                  f"of the swing), settling {sts:.4g} s" if sts is not None else
@@ -1127,6 +646,7 @@ def summary(result: TuningResult) -> str:
     op = f"{ol['peak_hz']:.4g} Hz" if ol["peak_hz"] is not None else "none"
     lines.append(f"  peak open {op} -> closed {where}; attenuation "
                  f"{cl['attenuation_db']:.2f} dB")
+    lines.append(_margins_line(cl["margins"]))
     d = result.discrete
     dz = ", ".join(f"{p[0]:.5g}{p[1]:+.5g}j" for p in d["poles_z"])
     lines.append(f"  at Ts = {d['sample_time_s']:g} s with {d['delay_samples']} sample(s) delay: "
@@ -1144,6 +664,18 @@ def summary(result: TuningResult) -> str:
                      f"{'met' if cc['requirements_met'] else 'not met'} (min damping "
                      f"{cc['min_damping']:.3g})")
     return "\n".join(lines)
+
+
+def _margins_line(m: dict[str, Any]) -> str:
+    def fmt(v: float | None, spec: str, unit: str) -> str:
+        return "none (no crossover)" if v is None else f"{v:{spec}} {unit}"
+
+    where = "" if "inputs" not in m else " (worst over the motor inputs, one loop at a time)"
+    stable = "" if m["closed_loop_stable"] else "; the sampled loop is NOT stable"
+    return (f"  loop margins{where}: gain {fmt(m['gain_margin_db'], '.3g', 'dB')}, phase "
+            f"{fmt(m['phase_margin_deg'], '.3g', 'deg')}, delay "
+            f"{fmt(None if m['delay_margin_s'] is None else 1e3 * m['delay_margin_s'], '.3g', 'ms')}"
+            f", sensitivity peak |S| {m['sensitivity_peak']:.3g}{stable}")
 
 
 def gains_for_gain(vehicle: VehicleParams, two_mass: TwoMassParams, f: float,
