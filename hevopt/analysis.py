@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import cache
+from functools import lru_cache
 
 import numpy as np
 
@@ -362,7 +362,7 @@ def chain_modes(p: np.ndarray, *, carrier_held: bool = False) -> ChainModes:
                       shapes=shapes, coordinates=coords, rigid_modes=n_rigid)
 
 
-@cache
+@lru_cache(maxsize=1)
 def _chain_jacobians():  # noqa: ANN202 - casadi.Function
     import casadi as ca
 

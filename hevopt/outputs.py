@@ -46,7 +46,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .errors import NoSolutionError, ProblemError
+from .errors import ProblemError
+from .results import json_bytes, to_jsonable, umask
 
 __all__ = ["NAME_MAX_CHARS", "OutputError", "OutputSet", "abandon_all", "default_out", "output_slug",
            "reserve"]
@@ -424,42 +425,6 @@ def _swap_in(stage: Path, target: Path) -> Path | None:
     return aside
 
 
-def _first_nonfinite(data: Any, path: str = "") -> tuple[str, float] | None:
-    """The JSON path (``a.b[2]``) and value of the first NaN or infinity in plain data."""
-    if isinstance(data, float):
-        return None if data - data == 0.0 else (path or "(top)", data)
-    if isinstance(data, dict):
-        for k, v in data.items():
-            hit = _first_nonfinite(v, f"{path}.{k}" if path else str(k))
-            if hit:
-                return hit
-    elif isinstance(data, list):
-        for i, v in enumerate(data):
-            hit = _first_nonfinite(v, f"{path}[{i}]")
-            if hit:
-                return hit
-    return None
-
-
-def json_bytes(data: Any, name: str) -> bytes:
-    """``data`` as indented JSON (see :func:`hevopt.results.to_jsonable`).
-
-    Raises
-    ------
-    NoSolutionError
-        When a number anywhere is NaN or infinite: the result is not a solution (a field that
-        is not available must be ``None`` in the result itself).
-    """
-    from .results import to_jsonable
-
-    plain = to_jsonable(data)
-    bad = _first_nonfinite(plain)
-    if bad is not None:
-        raise NoSolutionError(f"{name}: {bad[0]} is {bad[1]!r}: the result is not a finite "
-                              "number; nothing was written")
-    return (json.dumps(plain, indent=2, allow_nan=False) + "\n").encode("utf-8")
-
-
 class OutputSet:
     """Stage a solve's output files and put them in place as one set (see the module).
 
@@ -519,7 +484,6 @@ class OutputSet:
         written last; NaN or infinity anywhere raises :class:`NoSolutionError` here, before
         anything else is written."""
         json_bytes(result, "result.json")  # the check, now; the file at the end
-        from .results import to_jsonable
 
         data = to_jsonable(result)
         if not isinstance(data, dict):
@@ -553,7 +517,6 @@ class OutputSet:
             self._stage = Path(tempfile.mkdtemp(prefix=f".{target.name}{_NEW}",
                                                 dir=target.parent))
             _STAGES.add(self._stage)
-            from .results import umask
 
             os.chmod(self._stage, 0o777 & ~umask())
         except OSError as exc:

@@ -26,7 +26,7 @@ its derivatives through it by the chain rule, :mod:`hevopt.lifted`).
 
 from __future__ import annotations
 
-from functools import cache
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -97,7 +97,7 @@ def plant_param_vector(v: VehicleParams, *, ripple_scale: float = 1.0) -> np.nda
         [v.mg1.torque_time_constant_s, v.mg2.torque_time_constant_s, float(ripple_scale)]])
 
 
-@cache
+@lru_cache(maxsize=8)
 def event_plant(cylinders: int = 4) -> ca.Function:
     """The event plant ``(x, u_cmd, w, p) -> (xdot, y, energy)`` (see the module docstring).
 
@@ -113,7 +113,7 @@ def event_plant(cylinders: int = 4) -> ca.Function:
                        ["x", "u_cmd", "w", "p"], ["xdot", "y", "energy"])
 
 
-@cache
+@lru_cache(maxsize=8)
 def event_plant_parts(cylinders: int = 4) -> tuple[ca.Function, ca.Function]:
     """The event plant split at the engine torque, for derivatives through it.
 
@@ -144,7 +144,7 @@ def _plant_symbols() -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
             ca.SX.sym("w", len(PLANT_EXOGENOUS)), ca.SX.sym("p", len(PLANT_PARAMS)))
 
 
-@cache
+@lru_cache(maxsize=8)
 def _engine_terms(cylinders: int) -> ca.Function:
     theta, omega, fired = ca.SX.sym("theta"), ca.SX.sym("omega"), ca.SX.sym("fired")
     p = ca.SX.sym("p", len(PLANT_PARAMS))

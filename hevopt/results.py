@@ -9,6 +9,7 @@ place at once. Files get the permissions the user's umask gives (0644 under umas
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import tempfile
 from collections.abc import Callable
@@ -18,7 +19,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["atomic_write", "save_figure", "to_jsonable", "umask", "write_json"]
+from .errors import NoSolutionError
+
+__all__ = ["atomic_write", "json_bytes", "save_figure", "to_jsonable", "umask", "write_json"]
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -99,7 +102,6 @@ def write_json(path: str | Path, data: Any) -> Path:
     NoSolutionError
         When a number anywhere is NaN or infinite, naming its JSON path; nothing is written.
     """
-    from .outputs import json_bytes
 
     data_bytes = json_bytes(data, Path(path).name)
     return atomic_write(path, lambda p: p.write_bytes(data_bytes))
@@ -113,3 +115,37 @@ def save_figure(fig: Any, path: str | Path, dpi: int = 110) -> Path:
     """
     fmt = Path(path).suffix[1:] or "png"
     return atomic_write(path, lambda p: fig.savefig(p, dpi=dpi, format=fmt))
+
+
+def _first_nonfinite(data: Any, path: str = "") -> tuple[str, float] | None:
+    """The JSON path (``a.b[2]``) and value of the first NaN or infinity in plain data."""
+    if isinstance(data, float):
+        return None if data - data == 0.0 else (path or "(top)", data)
+    if isinstance(data, dict):
+        for k, v in data.items():
+            hit = _first_nonfinite(v, f"{path}.{k}" if path else str(k))
+            if hit:
+                return hit
+    elif isinstance(data, list):
+        for i, v in enumerate(data):
+            hit = _first_nonfinite(v, f"{path}[{i}]")
+            if hit:
+                return hit
+    return None
+
+
+def json_bytes(data: Any, name: str) -> bytes:
+    """``data`` as indented JSON (see :func:`hevopt.results.to_jsonable`).
+
+    Raises
+    ------
+    NoSolutionError
+        When a number anywhere is NaN or infinite: the result is not a solution (a field that
+        is not available must be ``None`` in the result itself).
+    """
+    plain = to_jsonable(data)
+    bad = _first_nonfinite(plain)
+    if bad is not None:
+        raise NoSolutionError(f"{name}: {bad[0]} is {bad[1]!r}: the result is not a finite "
+                              "number; nothing was written")
+    return (json.dumps(plain, indent=2, allow_nan=False) + "\n").encode("utf-8")

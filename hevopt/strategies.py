@@ -26,8 +26,10 @@ parses the strategy's options table ``[strategy.<name>]`` of a problem file at l
 (``parse(table_or_None, ctx) -> options``; raise ``ProblemError`` for bad input) and builds the
 :class:`Strategy` at solve time (``build(options, setup) -> Strategy``, with ``setup`` the
 :class:`hevopt.simulate.EventSetup` of the event: nominal plant, plan, initial state, steady
-references). The optimal-control strategies ``ocp`` and ``ocp_feedback`` are expected in
-``hevopt.ocp``; :func:`register_strategy` adds one at run time (tests, notebooks).
+references). Kinds provide strategies of their own (:data:`hevopt.problem.KIND_STRATEGIES`:
+``ocp`` and ``ocp_feedback`` are the torque-OCP kind's), from their kind module's
+``EVENT_STRATEGIES``, imported when a problem first names one (so the CLI starts without
+CasADi); :func:`register_strategy` adds one at run time (tests, notebooks).
 """
 
 from __future__ import annotations
@@ -151,7 +153,7 @@ class FeedbackOptions:
     ----------
     gain_f
         f (N m s/rad) when known at load time (``gain_f`` or ``gains``); ``None`` for
-        ``tuning``, whose problem is solved when the strategy is built.
+        ``tuning`` until the kind solves that problem and passes f (before any build).
     source
         What the file named.
     tuning
@@ -163,36 +165,18 @@ class FeedbackOptions:
     tuning: Path | None = None
 
     def resolve(self) -> float:
-        """f (N m s/rad), solving the gain-tuning problem if that is the source.
+        """f (N m s/rad).
 
         Raises
         ------
-        NoSolutionError
-            When the gain-tuning problem has no solution.
+        ValueError
+            For a gain-tuning problem not solved yet: the kind solves it (see
+            :func:`hevopt.kinds.tuned_gain.resolve_tunings`) and passes the number here.
         """
-        if self.gain_f is not None:
-            return self.gain_f
-        assert self.tuning is not None
-        return _tuned_gain(self.tuning)
-
-
-_TUNED: dict[tuple[Path, int], float] = {}
-
-
-def _tuned_gain(path: Path) -> float:
-    # Solved once per file version: a comparison names the same tuning for several strategies.
-    key = (path, path.stat().st_mtime_ns)
-    if key not in _TUNED:
-        from .errors import NoSolutionError
-        from .problem import kind_module, load_problem
-
-        problem = load_problem(path)
-        result = kind_module(problem.kind).solve(problem)
-        f = result.gains.controller.f if result.gains is not None else None
-        if f is None:
-            raise NoSolutionError(f"the gain-tuning problem {path.name} gave no gain f")
-        _TUNED[key] = float(f)
-    return _TUNED[key]
+        if self.gain_f is None:
+            raise ValueError(f"the feedback gain of {self.source} is not solved yet: the kind "
+                             "resolves it (hevopt.kinds.tuned_gain.resolve_tunings) first")
+        return self.gain_f
 
 
 _GAIN_KEYS = ("gain_f", "gains", "tuning")
@@ -229,13 +213,12 @@ def parse_feedback_gain(t: Table | None, ctx: ProblemContext, name: str) -> Feed
     if given[0] == "tuning":
         from .config import read_toml
         from .errors import _short
-        from .problem import load_problem
 
         kind = read_toml(path).get("kind")  # first: a comparison naming itself is no cycle
         if kind != "gain-tuning":
             raise t.error("tuning", rel, f"a gain-tuning problem is expected (its kind is "
                                          f"{_short(kind)})")
-        load_problem(path)  # in full, with its vehicle: its errors show now, not after a long run
+        # the kind validates it in full and solves it (hevopt.kinds.tuned_gain)
         return FeedbackOptions(gain_f=None, source=f"gain-tuning problem {rel}", tuning=path)
     from .gains import load_gains
 
@@ -293,12 +276,18 @@ EVENT_STRATEGIES: dict[str, StrategyKind] = {
 
 BUILTIN = tuple(EVENT_STRATEGIES)
 
-STRATEGY_MODULES: dict[str, str] = {
-    **{name: "hevopt.strategies" for name in EVENT_STRATEGIES},
-    "ocp": "hevopt.ocp",
-    "ocp_feedback": "hevopt.ocp",
-}
-"""strategy name -> module with ``EVENT_STRATEGIES`` providing it."""
+STRATEGY_MODULES: dict[str, str] = {name: "hevopt.strategies" for name in EVENT_STRATEGIES}
+"""strategy name -> module with ``EVENT_STRATEGIES`` providing it (the kinds' strategies:
+:func:`_kind_strategies`)."""
+
+
+def _kind_strategies() -> dict[str, str]:
+    """strategy name -> the kind module that provides it (:data:`hevopt.problem.KIND_STRATEGIES`,
+    by name: the kinds import this module)."""
+    from .problem import KIND_STRATEGIES, KINDS
+
+    return {name: KINDS[kind] for name, kind in KIND_STRATEGIES.items()}
+
 
 _RUNTIME: dict[str, StrategyKind] = {}
 
@@ -310,7 +299,7 @@ def register_strategy(kind: StrategyKind) -> None:
 
 def known_strategies() -> tuple[str, ...]:
     """Every name a problem file may use."""
-    return tuple(dict.fromkeys([*STRATEGY_MODULES, *_RUNTIME]))
+    return tuple(dict.fromkeys([*STRATEGY_MODULES, *_kind_strategies(), *_RUNTIME]))
 
 
 def strategy_kind(name: str, file: str | Path = "", key: str = "strategies") -> StrategyKind:
@@ -323,10 +312,11 @@ def strategy_kind(name: str, file: str | Path = "", key: str = "strategies") -> 
     """
     if name in _RUNTIME:
         return _RUNTIME[name]
-    if name not in STRATEGY_MODULES:
+    modules = {**STRATEGY_MODULES, **_kind_strategies()}
+    if name not in modules:
         raise ProblemError(file, key, name,
                            "allowed: " + ", ".join(repr(s) for s in known_strategies()))
-    module = STRATEGY_MODULES[name]
+    module = modules[name]
     try:
         mod = importlib.import_module(module)
     except ModuleNotFoundError as exc:

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .analysis import peak_band, two_mass_gain
+from .analysis import two_mass_gain
 from .errors import NoSolutionError
 from .params import TwoMassParams, VehicleParams
 from .problem import Problem, load_problem
@@ -136,7 +136,7 @@ class TuningSession:
     def step(self, state: TuningState) -> tuple[np.ndarray, np.ndarray, float]:
         """Unit-step response of G_a (Eq. 35) with the gain: ``(t, alpha_d, final value)``."""
         from .lmi import two_mass_relative
-        from .tuning import model_step
+        from .response import model_step
 
         rm = two_mass_relative(self.plant(state.plant_key))
         A, B, C, D = rm.step_system(rm.relative_speed_gain(state.f), "differential", on_T=True)
@@ -148,11 +148,10 @@ class TuningSession:
         return elastic_poly(self.plant(state.plant_key)).poles(state.f)
 
     def peak_attenuation_db(self, state: TuningState) -> float:
-        tm = self.plant(state.plant_key)
-        band = peak_band(tm)
-        grid = np.geomspace(*band, 400)
-        return 20 * math.log10(float(np.max(two_mass_gain(tm, 0.0, grid)))
-                               / float(np.max(two_mass_gain(tm, state.f, grid))))
+        """The resonance peak's attenuation (dB) by ``state.f``, as ``result.json`` has it."""
+        from .kinds.analysis import peak_attenuation_db
+
+        return peak_attenuation_db(self.plant(state.plant_key), state.f)
 
     # -- the start event ----------------------------------------------------------------------
     def _event_setup(self) -> Any:
@@ -396,7 +395,7 @@ class TuningPanel:
         self._background = self._canvas.copy_from_bbox(self.fig.bbox)
 
     def _draw_data(self, s: TuningState) -> None:
-        from .tuning import overshoot_to_damping
+        from .requirements import overshoot_to_damping
 
         ses, key = self.session, s.plant_key
         fs, locus = ses.locus(key)

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import replace
+from types import SimpleNamespace
 
 import casadi as ca
 import numpy as np
@@ -13,6 +15,7 @@ import pytest
 from conftest import PROBLEMS
 from hevopt.cli import main
 from hevopt.errors import ProblemError
+from hevopt.kinds.tuned_gain import resolve_tunings, tuned_gain
 from hevopt.metrics import IDLE_BAND, event_goal
 from hevopt.models.driveline import CHAIN_PARAMS, chain_model, chain_param_vector
 from hevopt.models.engine import engine_param_vector, engine_torque
@@ -62,10 +65,11 @@ def nominal_runs(request, problem, setups):
         return name == "uncontrolled" or name.startswith("ocp") == (request.param == "ocp")
 
     out = {}
+    options = resolve_tunings(problem.spec.strategy_options)
     for ev, setup in setups.items():
         out[ev] = {}
         for name in filter(wanted, problem.spec.strategies):
-            strategy = strategy_kind(name).build(problem.spec.strategy_options[name], setup)
+            strategy = strategy_kind(name).build(options[name], setup)
             out[ev][name] = run_event(setup, strategy)
     return out
 
@@ -343,7 +347,10 @@ def test_bad_event_input_is_exit_2(tmp_path, capsys, edit, key):
 def test_gain_from_a_gains_file_and_from_a_tuning_problem(tmp_path, problem, setups):
     tuned = problem.spec.strategy_options["compensation_feedback"]
     assert tuned.gain_f is None and tuned.tuning is not None
-    f_tuned = strategy_kind("compensation_feedback").build(tuned, setups["start"]).feedback_gain
+    with pytest.raises(ValueError, match="not solved yet"):  # the kind passes a number
+        strategy_kind("compensation_feedback").build(tuned, setups["start"])
+    solved = resolve_tunings({"s": tuned})["s"]
+    f_tuned = strategy_kind("compensation_feedback").build(solved, setups["start"]).feedback_gain
     assert main(["solve", str(PROBLEMS / "paper-gain-tuning.toml"), "--out",
                  str(tmp_path / "gt"), "--quiet", "--no-figures"]) == 0
     gains = json.loads((tmp_path / "gt" / "gains.json").read_text())
@@ -357,9 +364,74 @@ def test_gain_from_a_gains_file_and_from_a_tuning_problem(tmp_path, problem, set
         load_problem(_write(tmp_path, both))
 
 
+TUNING_TOML = """kind = "gain-tuning"
+vehicle = "v.toml"
+method = "root-locus"
+objective = "min-gain"
+[requirements]
+max_overshoot = 0.05
+max_settling_time_s = 0.25
+"""
+
+
+def _tuning_files(tmp_path):
+    (tmp_path / "v.toml").write_text((PROBLEMS / "reference-vehicle.toml").read_text())
+    (tmp_path / "t.toml").write_text(TUNING_TOML)
+    return tmp_path / "t.toml", tmp_path / "v.toml"
+
+
+def _edit_keeping_mtime(path, old, new):
+    st = path.stat()
+    text = path.read_text()
+    assert old in text
+    path.write_text(text.replace(old, new))
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert path.stat().st_mtime_ns == st.st_mtime_ns
+
+
+def test_tuned_gain_cache_is_keyed_on_content_not_mtime(tmp_path, monkeypatch):
+    """The memo of solved tunings: the same content is solved once; a vehicle edited under the
+    same modification time is solved again (a stub solve: f from the vehicle's mass)."""
+    import hevopt.problem
+    from hevopt.kinds import tuned_gain as tg
+
+    solves = []
+    real = hevopt.problem.kind_module
+
+    def solve(problem):
+        solves.append(problem.vehicle.inertia.mass_kg)
+        controller = SimpleNamespace(f=0.2 * problem.vehicle.inertia.mass_kg)
+        return SimpleNamespace(gains=SimpleNamespace(controller=controller))
+
+    monkeypatch.setattr(hevopt.problem, "kind_module", lambda kind: SimpleNamespace(
+        parse=real(kind).parse, solve=solve))
+    tg._solved_gain.cache_clear()
+    t, v = _tuning_files(tmp_path)
+    f1 = tuned_gain(t)
+    assert tuned_gain(t) == f1 and len(solves) == 1  # memoised
+    _edit_keeping_mtime(v, "mass_kg = 1500.0", "mass_kg = 1900.0")
+    f2 = tuned_gain(t)
+    assert len(solves) == 2 and f2 == pytest.approx(0.2 * 1900.0) != f1
+    _edit_keeping_mtime(t, "max_overshoot = 0.05", "max_overshoot = 0.04")
+    tuned_gain(t)
+    assert len(solves) == 3  # the tuning file's own bytes count too
+    assert tg._solved_gain.cache_info().maxsize == tg.TUNED_CACHE_SIZE  # bounded
+    tg._solved_gain.cache_clear()
+
+
+@pytest.mark.slow
+def test_tuned_gain_follows_the_vehicle_file_under_the_same_mtime(tmp_path):
+    """The real gain-tuning solve: a stiffer half-shaft, same mtime, a different f."""
+    t, v = _tuning_files(tmp_path)
+    f1 = tuned_gain(t)
+    _edit_keeping_mtime(v, "k_Ds = 8100.0", "k_Ds = 12000.0")
+    f2 = tuned_gain(t)
+    assert f1 > 0 and f2 > 0 and abs(f2 - f1) > 1e-3 * f1
+
+
 def test_unavailable_or_registered_strategies(tmp_path):
     try:
-        import hevopt.ocp as ocp_mod  # noqa: F401
+        import hevopt.kinds.ocp as ocp_mod  # noqa: F401 - the kind that provides them
         has_ocp = hasattr(ocp_mod, "EVENT_STRATEGIES") and "ocp" in ocp_mod.EVENT_STRATEGIES
     except ImportError:
         has_ocp = False

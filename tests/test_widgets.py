@@ -115,3 +115,17 @@ def test_ocp_panel_rejects_other_kinds():
 
     with pytest.raises(ProblemError):
         OcpPanel(PROBLEMS / "paper-two-mass.toml")
+
+
+def test_attenuation_is_the_result_files(session, tmp_path):
+    """The panel's attenuation is the analysis kind's (result.json's closed.attenuation_db):
+    the refined resonance peaks, not a frequency grid's samples."""
+    from hevopt.api import solve
+    from hevopt.problem import load_problem
+
+    problem = load_problem(PROBLEMS / "paper-two-mass.toml")
+    result = solve(problem)
+    want = result.closed_loop["attenuation_db"]
+    state = TuningState(f=problem.spec.f)
+    assert session.plant(state.plant_key) == problem.spec.two_mass
+    assert session.peak_attenuation_db(state) == want

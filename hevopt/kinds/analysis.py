@@ -106,7 +106,16 @@ def _poles(p: np.ndarray) -> list[list[float]]:
 
 
 def attenuation_db(open_gain: float, closed_gain: float) -> float:
+    """How far (dB) the feedback lowers the resonance peak's gain: ``20 log10(open/closed)``."""
     return 20.0 * math.log10(open_gain / closed_gain)
+
+
+def peak_attenuation_db(tm: TwoMassParams, f: float) -> float:
+    """The attenuation (dB) of the two-mass resonance peak by ``f`` (N m s/rad), as
+    ``result.json``'s ``closed_loop.attenuation_db``: both peaks refined
+    (:func:`hevopt.analysis.resonance_peak`), the closed one in the open one's band."""
+    pk = resonance_peak(tm)
+    return attenuation_db(pk.gain, resonance_peak(tm, f, band_hz=pk.band_hz).gain)
 
 
 def solve(problem: Problem, *, progress: bool = False) -> AnalysisResult:

@@ -80,6 +80,7 @@ from ..problem import Problem, ProblemContext
 from ..results import atomic_write
 from ..simulate import EVENTS, PROFILES, EventRun, EventSpec, PlantPerturbation
 from ..strategies import known_strategies, strategy_kind
+from .tuned_gain import load_tunings, resolve_tunings
 
 __all__ = [
     "EventProblemSpec",
@@ -233,6 +234,7 @@ def parse(t: Table, ctx: ProblemContext) -> EventProblemSpec:
         options[n] = kinds[n].parse(sub, ctx)
     if st is not None:
         st.done()
+    load_tunings(options)  # in full, with their vehicles: errors now, not after a long run
     cruise, ctrl, substeps = parse_settings(t)
     specs: dict[str, EventSpec] = {}
     for ev in events:
@@ -366,12 +368,13 @@ def solve(problem: Problem, *, progress: bool = False) -> EventResult:
     sim_time = 0.0
     setups = {ev: event_setup(es, problem.vehicle) for ev, es in spec.events.items()}
     kinds = {name: strategy_kind(name, problem.file) for name in spec.strategies}
+    options = resolve_tunings(spec.strategy_options)  # f of each tuning, as a number
     # what the strategies need solved beforehand (the torque OCPs of every event, side by side)
     prepare: dict[Any, list[tuple[Any, Any]]] = {}
     for name, kind in kinds.items():
         if kind.prepare is not None:
             prepare.setdefault(kind.prepare, []).extend(
-                (spec.strategy_options[name], s) for s in setups.values())
+                (options[name], s) for s in setups.values())
     if prepare and progress:
         print("  preparing the strategies (the torque OCPs of every event)", flush=True)
     prepared = [fn(items) for fn, items in prepare.items()]
@@ -379,7 +382,7 @@ def solve(problem: Problem, *, progress: bool = False) -> EventResult:
         runs[ev] = {}
         robustness[ev] = {}
         for name in spec.strategies:
-            strategy = kinds[name].build(spec.strategy_options[name], setup)
+            strategy = kinds[name].build(options[name], setup)
             run = run_event(setup, strategy, NOMINAL)
             runs[ev][name] = run
             by_label = {"nominal": run.metrics}

@@ -19,7 +19,7 @@ two-mass model drops.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cache
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -73,7 +73,7 @@ def two_mass_param_vector(p: TwoMassParams) -> np.ndarray:
     return np.array([p.J_d, p.J_b, p.k_b, p.c_b])
 
 
-@cache
+@lru_cache(maxsize=1)
 def two_mass_model() -> ca.Function:
     """``(p[4], f) -> (A[3x3], B[3x1], C[1x3], C_a[1x3], D_a)`` for the closed loop with gain f.
 
@@ -113,7 +113,7 @@ def _char_poly_coeffs(A: ca.SX) -> list[ca.SX]:
     return [ca.simplify(c) for c in coeffs]
 
 
-@cache
+@lru_cache(maxsize=1)
 def two_mass_char_poly() -> ca.Function:
     """``(p[4], f) -> coeffs[4]``: det(sI - A'(f)) = s (s^2 + a1 s + a0), highest power first.
 
@@ -127,7 +127,7 @@ def two_mass_char_poly() -> ca.Function:
     return ca.Function("two_mass_char_poly", [p, f], [ca.vertcat(*c)], ["p", "f"], ["coeffs"])
 
 
-@cache
+@lru_cache(maxsize=1)
 def two_mass_freq() -> ca.Function:
     """``(p[4], f, w) -> (re, im)`` of G(jw) = w_d / T, evaluated symbolically in real arithmetic.
 
@@ -184,7 +184,7 @@ class ChainMatrices:
     F: np.ndarray
 
 
-@cache
+@lru_cache(maxsize=1)
 def _chain_matrix_function() -> ca.Function:
     p = ca.SX.sym("p", len(CHAIN_PARAMS))
     P = _chain_symbols(p)
@@ -218,7 +218,7 @@ def chain_matrices(p: np.ndarray) -> ChainMatrices:
     return ChainMatrices(M=M, C=C, K=K, F=F)
 
 
-@cache
+@lru_cache(maxsize=1)
 def chain_model() -> ca.Function:
     """The torsional chain as a first-order model.
 

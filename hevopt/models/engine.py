@@ -42,7 +42,7 @@ uncertainty of the physical parameters.
 from __future__ import annotations
 
 import math
-from functools import cache
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -116,7 +116,7 @@ def _smooth_pos(z: ca.SX, width: float) -> ca.SX:
     return 0.5 * (z + ca.sqrt(z * z + width * width))
 
 
-@cache
+@lru_cache(maxsize=1)
 def cylinder_kinematics() -> ca.Function:
     """Slider-crank of one cylinder.
 
@@ -161,7 +161,7 @@ def _cylinder_terms(phi: ca.SX, omega: ca.SX, P: dict[str, ca.SX], p: ca.SX,
     return t_gas, t_inertia
 
 
-@cache
+@lru_cache(maxsize=8)
 def engine_torque(cylinders: int = 4) -> ca.Function:
     """The engine's torque on its crank, its steady term and its ripple (Eq. 16).
 

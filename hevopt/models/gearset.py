@@ -12,7 +12,7 @@ Sign conventions (all torques in N m, acting *on* the gear set's shafts):
 
 from __future__ import annotations
 
-from functools import cache
+from functools import lru_cache
 
 import casadi as ca
 
@@ -44,7 +44,7 @@ def gearset_mass_matrix(i01, i02, J_S1, J_S2, J_R, J_PC):  # noqa: ANN001, ANN20
     return ca.substitute(M, w, ca.DM.zeros(2))
 
 
-@cache
+@lru_cache(maxsize=1)
 def gearset_kinematics() -> ca.Function:
     """``(i01, i02, w_pc, w_r) -> (w_s1, w_s2)``, Eq. (14) in speed form."""
     i01, i02, w_pc, w_r = _sym("i01 i02 w_pc w_r")
@@ -54,7 +54,7 @@ def gearset_kinematics() -> ca.Function:
                        ["i01", "i02", "w_pc", "w_r"], ["w_s1", "w_s2"])
 
 
-@cache
+@lru_cache(maxsize=1)
 def gearset_inverse_kinematics() -> ca.Function:
     """``(i01, i02, w_s1, w_s2) -> (w_pc, w_r)``: Eqs. (10)-(11), solved from Eq. (14)."""
     i01, i02, w_s1, w_s2 = _sym("i01 i02 w_s1 w_s2")
@@ -78,7 +78,7 @@ def _generalised_forces(i01, i02, T_E1, T_E2, T_eng, T_L):  # noqa: ANN001, ANN2
 _GS_PARAMS = "i01 i02 J_S1 J_S2 J_R J_PC"
 
 
-@cache
+@lru_cache(maxsize=1)
 def gearset_dynamics() -> ca.Function:
     """Forward dynamics of the rigid set, Eqs. (12)-(14).
 
@@ -94,7 +94,7 @@ def gearset_dynamics() -> ca.Function:
                        ["alpha_pc", "alpha_r"])
 
 
-@cache
+@lru_cache(maxsize=1)
 def gearset_inverse_dynamics() -> ca.Function:
     """Torque distribution of Eq. (15): the motor torques that produce given accelerations.
 
@@ -133,7 +133,7 @@ def _torque_sensitivity(wrt: str, name: str) -> ca.Function:
     return ca.Function(name, [i01, i02], [k1, k2], ["i01", "i02"], ["k1", "k2"])
 
 
-@cache
+@lru_cache(maxsize=1)
 def ripple_split() -> ca.Function:
     """Ripple coefficients of Eqs. (19)-(20): ``(i01, i02) -> (k1, k2)``.
 
@@ -145,7 +145,7 @@ def ripple_split() -> ca.Function:
     return _torque_sensitivity("T_eng", "ripple_split")
 
 
-@cache
+@lru_cache(maxsize=1)
 def ring_torque_split() -> ca.Function:
     """``(i01, i02) -> (s1, s2)``: motor torques per unit of pure ring torque (Eq. 36's split).
 
@@ -157,7 +157,7 @@ def ring_torque_split() -> ca.Function:
     return _torque_sensitivity("T_L", "ring_torque_split")
 
 
-@cache
+@lru_cache(maxsize=1)
 def ripple_compensation() -> ca.Function:
     """Motor torques of Eqs. (17)-(20) for a planned motion and a known engine ripple.
 
