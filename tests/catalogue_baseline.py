@@ -30,21 +30,31 @@ OCP_RTOL = 1e-6
 """IPOPT's ``tol`` is 1e-8 on a scaled objective; 1e-6 relative is within what it promises."""
 
 VOLATILE = re.compile(r"(^|_)(wall|real_time_factor|created_utc)|^(outputs|generator|versions)$")
-"""Keys whose values change from run to run (timings, file hashes, versions)."""
+"""Keys whose values change from run to run (timings, file hashes, versions); and below a
+``stats`` table, every key in seconds (``*_s``: how long a phase took)."""
 
 OCP_PATH = re.compile(r"(^|\.)(ocp|ocp_feedback)(\.|$)")
 OCP_COMPARED = re.compile(r"(objective|peak_abs_accel)")
 
-RENAMED: dict[str, str] = {}
-"""Baseline key path -> new key path, for keys a restructuring renamed (same meaning)."""
+RENAMED: dict[str, tuple[tuple[str, str], ...]] = {
+    # a gain-tuning result's "zeta" meant the elastic mode's damping ratio (root locus) and the
+    # least damping of all poles (LMI): each now says which
+    "root-locus": ((r"(^|\.)zeta$", r"\1elastic_zeta"),),
+    "lmi": ((r"^(open_loop|closed_loop)\.zeta$", r"\1.pole_damping_min"),),
+}
+"""Per ``method``: (pattern, replacement) of key paths a restructuring renamed (same meaning)."""
+
+REWORDED = {"chain_check.note"}
+"""Free-text notes whose wording was changed on purpose (they named another vehicle's modes)."""
 
 
-def strip(doc: Any) -> Any:
+def strip(doc: Any, in_stats: bool = False) -> Any:
     """``doc`` without its volatile keys and absolute paths."""
     if isinstance(doc, dict):
-        return {k: strip(v) for k, v in doc.items() if not VOLATILE.search(k)}
+        return {k: strip(v, k == "stats" or in_stats) for k, v in doc.items()
+                if not (VOLATILE.search(k) or (in_stats and k.endswith("_s")))}
     if isinstance(doc, list):
-        return [strip(v) for v in doc]
+        return [strip(v, in_stats) for v in doc]
     if isinstance(doc, str) and doc.startswith("/"):
         return "<path>"
     return doc
@@ -74,13 +84,16 @@ def _close(a: Any, b: Any, rtol: float) -> bool:
 def differences(baseline: dict[str, Any], new: dict[str, Any]) -> list[str]:
     """What differs between a recorded result and a new one (empty: the same)."""
     ocp_kind = baseline.get("kind") == "torque-ocp"
+    renames = RENAMED.get(str(baseline.get("method")), ())
     got = dict(_leaves(strip(new)))
     out = []
-    for path, want in _leaves(baseline):
+    for path, want in _leaves(strip(baseline)):
         is_ocp = ocp_kind or bool(OCP_PATH.search(path))
-        if is_ocp and not OCP_COMPARED.search(path):
+        if (is_ocp and not OCP_COMPARED.search(path)) or path in REWORDED:
             continue
-        key = RENAMED.get(path, path)
+        key = path
+        for pattern, replacement in renames:
+            key = re.sub(pattern, replacement, key)
         if key not in got:
             out.append(f"{path}: missing (baseline {want!r})")
         elif not _close(want, got[key], OCP_RTOL if is_ocp else RTOL):

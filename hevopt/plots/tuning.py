@@ -11,16 +11,13 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..requirements import overshoot_to_damping as _zeta
+
 __all__ = ["bode_figure", "lmi_poles_figure", "locus_figure", "root_locus_figure",
            "step_figure"]
 
 _MP_CONTOURS = (0.01, 0.05, 0.1, 0.2, 0.3, 0.5)
 _TS_CONTOURS = (0.1, 0.15, 0.25, 0.5, 1.0)
-
-
-def _zeta(mp: float) -> float:
-    lm = math.log(mp)
-    return -lm / math.sqrt(math.pi**2 + lm**2)
 
 
 def _sector_line(ax: Any, zeta: float, radius: float, **kw: Any) -> None:
@@ -103,8 +100,12 @@ def bode_figure(result: Any) -> Figure:
     """Open- and closed-loop Bode of G(s) = w_d / T (Fig. 21)."""
     b = result.plot["bode"]
     freq = np.asarray(b["freq_hz"])
-    fig = Figure(figsize=(7, 5.5), layout="constrained")
-    ax_m, ax_p = fig.subplots(2, 1, sharex=True)
+    loop = result.plot.get("loop")
+    fig = Figure(figsize=(12.5, 5.5) if loop else (7, 5.5), layout="constrained")
+    axes = fig.subplots(2, 2 if loop else 1, sharex="col", squeeze=False)
+    ax_m, ax_p = axes[0, 0], axes[1, 0]
+    if loop:
+        _loop_bode(axes[0, 1], axes[1, 1], loop)
     ax_m.semilogx(freq, 20 * np.log10(b["open_gain"]), color="k", label="open loop")
     ax_p.semilogx(freq, b["open_phase_deg"], color="k")
     lab = (f"closed loop, f = {result.gain['f']:.4g} N m s/rad" if result.method == "root-locus"
@@ -122,6 +123,47 @@ def bode_figure(result: Any) -> Figure:
     ax_m.legend(loc="upper right")
     ax_m.set_title(f"Fig. 21: closed loop, resonance attenuation {cl['attenuation_db']:.1f} dB")
     return fig
+
+
+def _loop_bode(ax_m: Any, ax_p: Any, loop: dict[str, Any]) -> None:
+    """The sampled loop(s) L(e^jwT) up to Nyquist, the crossovers marked with the margins."""
+    freq = np.asarray(loop["freq_hz"])
+    colours = iter(["tab:blue", "tab:green", "tab:purple", "tab:orange"])
+    for name, d in loop["loops"].items():
+        c = next(colours)
+        L = np.asarray(d["L"])
+        phase = np.degrees(np.unwrap(np.angle(L)))
+        phase -= 360.0 * np.round(phase[0] / 360.0)  # start within (-180, 180]
+        m = d["margins"]
+        gm, pm = m.get("gain_margin_db"), m.get("phase_margin_deg")
+        label = (f"{name}: GM {'-' if gm is None else f'{gm:.1f} dB'}, "
+                 f"PM {'-' if pm is None else f'{pm:.1f} deg'}")
+        ax_m.semilogx(freq, 20 * np.log10(np.abs(L)), color=c, label=label)
+        ax_p.semilogx(freq, phase, color=c)
+        if m.get("gain_crossover_hz") is not None and m.get("phase_margin_deg") is not None:
+            fc = m["gain_crossover_hz"]
+            ax_m.plot([fc], [0.0], "o", color=c, ms=5)
+            ax_p.axvline(fc, color=c, lw=0.7, ls=":")
+            ax_p.annotate(f"PM {m['phase_margin_deg']:.1f} deg", (fc, np.interp(fc, freq, phase)),
+                          xytext=(6, 6), textcoords="offset points", color=c, fontsize=8)
+        if m.get("phase_crossover_hz") is not None and m.get("gain_margin_db") is not None:
+            fp = m["phase_crossover_hz"]
+            ax_m.plot([fp], [-m["gain_margin_db"]], "s", color=c, ms=5)
+            ax_m.annotate(f"GM {m['gain_margin_db']:.1f} dB", (fp, -m["gain_margin_db"]),
+                          xytext=(-70, -14), textcoords="offset points", color=c, fontsize=8)
+    ax_m.axhline(0.0, color="0.5", lw=0.8)
+    for ph in (-180.0, 180.0):
+        ax_p.axhline(ph, color="0.5", lw=0.8, ls="--")
+    first = next(iter(loop["loops"].values()))["margins"]
+    dm = first.get("delay_margin_s")
+    ax_m.set_title("sampled loop L (hold, delay)"
+                   + (f": delay margin {1e3 * dm:.1f} ms" if dm is not None else ""))
+    ax_m.set_ylabel("|L| (dB)")
+    ax_p.set_ylabel("phase of L (deg)")
+    ax_p.set_xlabel("frequency (Hz), up to Nyquist")
+    for ax in (ax_m, ax_p):
+        ax.grid(True, which="both", alpha=0.3)
+    ax_m.legend(loc="lower left", fontsize=8)
 
 
 def step_figure(result: Any) -> Figure:
