@@ -352,7 +352,7 @@ def event_metrics(t_s: np.ndarray, signals: Mapping[str, np.ndarray], *, event: 
 
 def ocp_targets(robustness: Mapping[str, Mapping[str, EventMetrics]],
                 failures: Mapping[str, Mapping[str, str]] | None = None) -> dict[str, Any]:
-    """Issue 5's targets for ``ocp_feedback`` against ``compensation_feedback`` on one event.
+    """The optimal-control targets for ``ocp_feedback`` against ``compensation_feedback`` on one event.
 
     ``robustness``: metrics by strategy and plant label (``nominal`` among them). On the
     nominal plant, peak |a_x| at most half of ``compensation_feedback``'s and at most

@@ -318,7 +318,7 @@ class EventResult:
         return out
 
     def targets(self) -> dict[str, Any]:
-        """Issue 5's targets for ``ocp_feedback`` by event (:func:`hevopt.metrics.ocp_targets`;
+        """The optimal-control targets for ``ocp_feedback`` by event (:func:`hevopt.metrics.ocp_targets`;
         events without both strategies are left out)."""
         out = {ev: ocp_targets(by, self.failures.get(ev, {}))
                for ev, by in self.robustness.items()}
