@@ -203,3 +203,28 @@ def test_the_cache_folder_and_its_files_are_the_users_alone(cache):
         st = os.lstat(p)
         assert stat.S_ISREG(st.st_mode) and st.st_uid == os.geteuid()
         assert stat.S_IMODE(st.st_mode) & 0o022 == 0, p
+
+
+def test_a_cache_owned_by_another_user_is_not_trusted(cache, tmp_path, capsys, monkeypatch):
+    """A folder another user owns (seen as such by making this process another uid to the
+    check) is not read: a planted library with a forged manifest entry is never loaded."""
+    import hevopt.jitcache
+
+    marker = tmp_path / "planted-constructor-ran"
+    f = _tiny()
+    compile_functions([f])
+    (lib,) = _cached(cache)
+    _plant(lib, marker)
+    manifest = cache / "manifest.json"
+    doc = json.loads(manifest.read_text())
+    doc["libraries"][lib.name]["library_sha256"] = hashlib.sha256(lib.read_bytes()).hexdigest()
+    manifest.write_text(json.dumps(doc))
+    other = os.geteuid() + 4242
+    monkeypatch.setattr(hevopt.jitcache.os, "geteuid", lambda: other)
+    capsys.readouterr()
+    (g,), note = compile_functions([f])
+    assert not marker.exists()
+    assert _agrees(f, g)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "owned by another user" in err[0], err
+    assert "private temporary folder" in note
