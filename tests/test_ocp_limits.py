@@ -72,3 +72,22 @@ def test_the_api_checks_the_limits_it_is_given_before_building(tmp_path, no_nlp)
     msg = str(exc.value)
     assert "battery power limit" in msg and "1.00 kW (ocp.limits.battery_power_w)" in msg
     assert exc.value.solver_status is None  # no solver ran
+
+
+@pytest.mark.slow  # the comparison tunes its feedback gain and simulates first
+def test_a_strategy_cranking_past_its_events_ramp_names_the_file_and_table(tmp_path, capsys,
+                                                                          no_nlp):
+    """An ``[strategy.ocp]`` cranking time the event cannot have (scheduled ignition at the
+    ramp's end) is exit 2 naming the problem file and the table, before any NLP is built."""
+    for name in ("paper-start-stop.toml", "paper-gain-tuning.toml", "reference-vehicle.toml"):
+        shutil.copy(PROBLEMS / name, tmp_path / name)
+    prob = tmp_path / "paper-start-stop.toml"
+    text, n = re.subn(r"(?m)^\[strategy\.ocp\].*$", "[strategy.ocp]\ncrank_time_s = 1.5",
+                      prob.read_text())
+    assert n == 1
+    prob.write_text(text)
+    assert main(["solve", str(prob), "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert str(prob) in err[0] and "strategy.ocp.crank_time_s" in err[0], err[0]
+    assert not (tmp_path / "out").exists()

@@ -177,6 +177,9 @@ def parse(t: Table, ctx: ProblemContext) -> OCPProblemSpec:
     ocp = TorqueOCP(event=event, crank_time_s=ct, **fields)
     if tr.N is not None:
         h = (spec.pre_time_s + spec.duration_s) / tr.N
+        if ct[1] > spec.duration_s - h:
+            raise ot.error("crank_time_s", list(ct), f"at least one interval of {h * 1e3:.3g} ms "
+                           "(N) is expected after the cranking time")
         if ct[0] < 3 * h:
             raise ot.error("crank_time_s", list(ct), f"at least 3 intervals of {h * 1e3:.3g} ms "
                            "(N) are expected in the cranking time")

@@ -127,9 +127,16 @@ class OCPStrategyOptions:
 
     fields: Mapping[str, Any]
     feedback: Any = None
+    source: str = ""
+    """The problem file and table the options came from (for errors found once the event is
+    known); empty when built in Python."""
 
     def __hash__(self) -> int:
         return hash(repr(sorted((k, repr(v)) for k, v in self.fields.items())))
+
+    def to_dict(self) -> dict[str, Any]:
+        """What a result records of the options (not where they came from)."""
+        return {"fields": self.fields, "feedback": self.feedback}
 
 
 _SOLVED: dict[Any, OCPSolution] = {}
@@ -150,7 +157,8 @@ def _strategy_job(opts: OCPStrategyOptions, setup: EventSetup,
     ocp = TorqueOCP(event=ev, crank_time_s=f.pop("crank_time_s", (ramp, ramp)),
                     ignition=f.pop("ignition", "scheduled"), **f)
     if ocp.crank_time_s[1] > ramp + 1e-12 and ocp.ignition == "scheduled" and ev == "start":
-        raise ProblemError("", "strategy.ocp.crank_time_s", list(ocp.crank_time_s),
+        file, _, table = opts.source.rpartition("::")
+        raise ProblemError(file, f"{table or 'strategy.ocp'}.crank_time_s", list(ocp.crank_time_s),
                            f"with scheduled ignition the cranking must end by the event's "
                            f"ramp time ({ramp:g} s)")
     return key, ocp, tr
@@ -201,7 +209,11 @@ def _parse_ocp_strategy(t: Table | None, ctx: ProblemContext) -> OCPStrategyOpti
     fields = parse_ocp_table(t) if t is not None else {"transcription": Transcription()}
     if t is not None:
         t.done()
-    return OCPStrategyOptions(fields=fields)
+    return OCPStrategyOptions(fields=fields, source=_source(t, ctx, "strategy.ocp"))
+
+
+def _source(t: Table | None, ctx: ProblemContext, default: str) -> str:
+    return f"{ctx.file}::{t.prefix if t is not None else default}"
 
 
 def _parse_ocp_feedback_strategy(t: Table | None, ctx: ProblemContext) -> OCPStrategyOptions:
@@ -218,7 +230,8 @@ def _parse_ocp_feedback_strategy(t: Table | None, ctx: ProblemContext) -> OCPStr
     ot = Table(rest, ctx.file, t.prefix)
     fields = parse_ocp_table(ot)
     ot.done()
-    return OCPStrategyOptions(fields=fields, feedback=fb)
+    return OCPStrategyOptions(fields=fields, feedback=fb,
+                              source=_source(t, ctx, "strategy.ocp_feedback"))
 
 
 def _build_ocp(opts: OCPStrategyOptions, setup: EventSetup) -> Strategy:

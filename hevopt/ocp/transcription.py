@@ -17,7 +17,6 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 
-from ..errors import ProblemError
 from ..numerics import cubic_ramp, rk4
 from ..stagenlp import Progress, StageNLP, single_thread_blas
 from .constraints import _plant_data, path_bounds, path_constraints
@@ -232,8 +231,9 @@ class EventNLP:
         n_a = max(1, int(round(T_c / h0)))
         n_b = N - n_pre - n_a
         if n_b < 1:
-            raise ProblemError("", "ocp.crank_time_s", T_c, "a cranking time shorter than the "
-                               "event's duration is expected")
+            # the problem-file parsers reject such times with the file's name; here it is a call
+            raise ValueError(f"crank time {T_c:g} s leaves no interval after the cranking "
+                             f"(N = {N}, {h0 * 1e3:g} ms intervals)")
         Q = np.zeros((len(_PQ), N))
         k = np.arange(N)
         pre = k < n_pre
