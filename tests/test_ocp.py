@@ -116,7 +116,8 @@ def small_start(tmp_path_factory):
 
 
 def test_the_nlp_has_exact_block_derivatives(small_start):
-    """The assembled Jacobian and Hessian match CasADi's own derivatives of the NLP."""
+    """The assembled Jacobian matches CasADi's own of the NLP (the Hessian and gradients:
+    tests/test_nlp_hessian.py)."""
     import casadi as ca
 
     _, _, nlp, sol = small_start
@@ -277,6 +278,38 @@ def test_collocation_and_free_time(small_start):
     assert 0.15 - 1e-9 <= fs.crank_time_s <= 0.25 + 1e-9
     assert fs.stats["polish"]["status"] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
+
+
+def test_collocation_on_a_short_grid_meets_the_limits_and_agrees_with_shooting(small_start):
+    """Collocation (3 Legendre points) on 30 intervals of 10 ms, the same 0.2 s crank: the plan
+    keeps the limits at its nodes, its torques re-simulated keep them too, and its objective is
+    the 2 ms multiple-shooting plan's within 5 % (measured: 1.8 % apart, 4.1 % re-simulated,
+    the collocation's own error 6 %: the grids differ in control resolution and discretisation
+    error, and the two plans are local optima)."""
+    problem, setup, _, ms = small_start
+    spec = problem.spec
+    tr = replace(spec.transcription, method="collocation", degree=3, N=30)
+    nlp = build_event_nlp(spec.ocp, setup, tr)
+    assert nlp.nv == 2 + 3 * nlp.nx  # the controls and three collocation states per interval
+    col = solve_event_ocp(spec.ocp, setup, tr, nlp=nlp)
+    assert col.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    assert col.N == 30 and col.crank_time_s == pytest.approx(ms.crank_time_s, abs=1e-12)
+    v = setup.vehicle
+    k_end = int(round(col.crank_time_s / nlp.h0))
+    assert np.all(col.states["w_e"][k_end:] >= v.engine.idle_speed_rad_s * (1 - 1e-6))
+    assert np.all(col.states["w_e"] >= -1e-6)
+    for i, mg in ((1, v.mg1), (2, v.mg2)):
+        u = col.controls[f"T_MG{i}_cmd"]
+        assert np.max(np.abs(u)) <= mg.peak_torque_nm + 1e-6
+        assert np.max(np.abs(col.outputs[f"P_mg{i}"])) <= mg.peak_power_w * (1 + 1e-6)
+        du = np.diff(np.concatenate([[col.states[f"u{i}_prev"][0]], u]))
+        assert np.max(np.abs(du)) <= mg.torque_rate_limit_nm_s * nlp.h0 * (1 + 1e-6)
+    assert np.max(np.abs(col.outputs["P_battery"])) <= v.battery.power_limit_w * (1 + 1e-6)
+    rs = resimulate(col, nlp)
+    assert rs.constraint_violation < 1e-3, rs.worst_constraint
+    assert rs.objective_rel_error < 0.1  # 10 ms intervals: the collocation's own error
+    assert col.objective == pytest.approx(ms.objective, rel=0.05)
+    assert rs.objective == pytest.approx(ms.objective, rel=0.1)
 
 
 def test_polish_refines_the_free_time_solution_from_its_multipliers(small_start):

@@ -178,6 +178,18 @@ def test_too_fast_settling_names_requirement_and_best(tm):
     msg = str(exc.value)
     assert "max_settling_time_s" in msg and "fastest settling time" in msg
     assert f"{4.0 / wn:.6g}" in msg
+    # and that is the fastest any f gives: 4 / the largest decay rate of the slowest elastic
+    # pole over a sweep of f, the poles as eigenvalues of the two-mass matrices
+    from scipy.optimize import minimize_scalar
+
+    def slowest(f):
+        return numpy_poles(tm, f).real.max()  # -(decay rate of the slowest pole)
+
+    fs = np.linspace(0.0, 2000.0, 401)
+    k = int(np.argmin([slowest(f) for f in fs]))
+    opt = minimize_scalar(slowest, bounds=(fs[max(k - 1, 0)], fs[k + 1]), method="bounded",
+                          options={"xatol": 1e-10})
+    assert 4.0 / -opt.fun == pytest.approx(4.0 / wn, rel=1e-6)
     assert exc.value.exit_status == 3
 
 
@@ -251,10 +263,31 @@ def test_result_json_has_required_keys(paper_result, tm):
         assert (out / name).stat().st_size > 0
 
 
-def test_settling_time_is_that_of_the_slowest_pole(paper_result):
+def _settling_2pct(t, y, y_final):
+    """Last time (s) the sampled response is outside 2 % of its swing (no interpolation)."""
+    err = np.abs(y - y_final) / abs(y_final - y[0])
+    return float(t[np.nonzero(err > 0.02)[0][-1]])
+
+
+def test_settling_time_is_that_of_the_slowest_pole(paper_result, tm):
+    """The reported criterion 4/sigma is that of the slowest pole of the closed loop built
+    here from the two-mass matrices (not the file's own poles), and the reported measured
+    settling is the 2 % settling of the differential's acceleration G_a = s G(s), simulated
+    here with python-control on a fine grid from the same matrices."""
+    import control
+
     _, r = paper_result
-    poles = np.array([complex(*p) for p in r["closed_loop"]["poles"]])
-    assert r["closed_loop"]["settling_time_s"] == pytest.approx(4 / -poles.real.max(), rel=1e-9)
+    f = r["gain"]["f"]
+    sigma = -numpy_poles(tm, f).real.max()
+    assert r["closed_loop"]["settling_time_s"] == pytest.approx(4 / sigma, rel=1e-9)
+    A, B, C, _, _ = two_mass_matrices(tm, f)
+    acc = control.ss(A, B, C @ A, C @ B)  # the derivative of the differential's speed
+    t = np.linspace(0.0, 12.0 / sigma, 50001)
+    y = np.asarray(control.step_response(acc, T=t).outputs).ravel()
+    ts = _settling_2pct(t, y, 1.0 / (tm.J_d + tm.J_b))  # the rigid body's acceleration
+    # measured 3e-7 s apart (the reported one interpolates on a 0.5 ms grid)
+    assert r["closed_loop"]["step_settling_time_s"] == pytest.approx(ts, abs=2e-5)
+    assert ts < 0.9 * r["closed_loop"]["settling_time_s"]  # not the 4/sigma estimate
 
 
 # --- step response, frequency response, discrete time -----------------------------------------
@@ -276,8 +309,20 @@ def test_step_metrics_of_a_pure_second_order_system():
     sm = step_metrics(t, y, yf)
     assert yf == pytest.approx(1.0, rel=1e-12)
     assert sm.overshoot == pytest.approx(damping_to_overshoot(zeta), rel=1e-4)
-    # 2 % settling of the envelope estimate 4/(zeta wn) within its known spread
-    assert 0.6 * 4 / (zeta * wn) < sm.settling_time_s < 1.2 * 4 / (zeta * wn)
+    # the exact 2 % settling time: the last root of |y - 1| = 0.02 of the closed-form response
+    # y = 1 - exp(-s t) (cos(wd t) + s/wd sin(wd t)), bracketed on a fine grid
+    from scipy.optimize import brentq
+
+    s_, wd = zeta * wn, wn * math.sqrt(1 - zeta**2)
+
+    def e(tt):
+        return np.abs(np.exp(-s_ * tt) * (np.cos(wd * tt) + s_ / wd * np.sin(wd * tt))) - 0.02
+
+    tg = np.linspace(0.0, 10.0 / s_, 200001)
+    i = np.nonzero(e(tg) > 0)[0][-1]
+    ts = brentq(e, tg[i], tg[i + 1], xtol=1e-14)
+    assert 0.8 < ts * s_ / 4 < 0.9  # 0.420 s: 0.84 x the envelope estimate 4/(zeta wn)
+    assert sm.settling_time_s == pytest.approx(ts, rel=1e-5)
 
 
 def test_relative_model_reproduces_the_two_mass_transfer_function(tm):

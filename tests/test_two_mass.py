@@ -60,7 +60,43 @@ def test_reference_peak_is_5_44_hz(two_mass):
     # it is a local maximum, refined to 1e-4 Hz
     g = two_mass_gain(two_mass, 0.0, np.array([pk.freq_hz - 1e-3, pk.freq_hz, pk.freq_hz + 1e-3]))
     assert g[1] >= g[0] and g[1] >= g[2]
-    assert pk.band_hz[0] == pytest.approx(1.5 * math.sqrt(two_mass.k_b / two_mass.J_b) / (2 * math.pi))
+
+
+def test_peak_band_edges_from_the_vehicle_file_and_the_transfer_function(two_mass):
+    """The search band is 1.5 x the anti-resonance to 10 x the undamped mode (Hz). Both are
+    computed here without hevopt's parameter reduction or its closed form: by hand from the
+    raw numbers of reference-vehicle.toml (Eqs. 22-23, reflected to the differential), as the
+    file's own check line states them (1.176 Hz, 5.435 Hz), and as the moduli of the zero pair
+    and of the elastic pole pair of the state-space model's transfer function (python-control).
+    """
+    import tomllib
+
+    import control
+
+    raw = tomllib.loads((PROBLEMS / "reference-vehicle.toml").read_text())
+    gs, inr, cp = raw["gear_set"], raw["inertia"], raw["compliance"]
+    eta = gs["counter_gear"] * gs["final_drive"]
+    i01, i02 = gs["Z_R"] / gs["Z_S1"], gs["Z_R"] / gs["Z_S2"]
+    J_d = ((i01 * eta) ** 2 * inr["J_S1"] + (i02 * eta) ** 2 * inr["J_S2"]
+           + eta**2 * inr["J_R"] + gs["final_drive"] ** 2 * inr["J_Rd"])
+    J_b = inr["mass_kg"] * inr["wheel_radius_m"] ** 2 + inr["J_Ti"]
+    k_b = 1.0 / (1.0 / cp["k_Ds"] + 1.0 / cp["k_Ti"])
+    anti_hz = math.sqrt(k_b / J_b) / (2 * math.pi)
+    mode_hz = math.sqrt(k_b * (1 / J_d + 1 / J_b)) / (2 * math.pi)
+    assert anti_hz == pytest.approx(1.176, abs=5e-4)  # the file's check line
+    assert mode_hz == pytest.approx(5.435, abs=5e-4)
+    A, B, C, _, _ = two_mass_matrices(two_mass)
+    sys_ = control.ss(A, B, C, 0)
+    zeros = np.asarray(control.zeros(sys_))
+    poles = np.asarray(control.poles(sys_))
+    tf_anti_hz = np.abs(zeros).max() / (2 * math.pi)  # the complex zero pair: |z|^2 = k_b/J_b
+    tf_mode_hz = np.abs(poles).max() / (2 * math.pi)  # the elastic pair: |s|^2 = w0^2
+    assert zeros.size == 2 and np.all(zeros.imag != 0)
+    assert tf_anti_hz == pytest.approx(anti_hz, rel=1e-9)
+    assert tf_mode_hz == pytest.approx(mode_hz, rel=1e-9)
+    lo, hi = resonance_peak(two_mass).band_hz
+    assert lo == pytest.approx(1.5 * anti_hz, rel=1e-9)
+    assert hi == pytest.approx(10.0 * mode_hz, rel=1e-9)
 
 
 def test_closed_loop_peak_falls_monotonically_with_f(two_mass):
