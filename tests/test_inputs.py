@@ -400,3 +400,18 @@ def test_error_message_never_fails_and_stays_short(value, shown):
     text = str(ProblemError("f.toml", "a\nkey" * 100, value, "allowed\nhere"))
     assert "\n" not in text and len(text) < 500
     assert shown in text, text
+
+
+def test_misspelt_gain_key_of_the_ocp_feedback_strategy(tmp_path, capsys):
+    """``[strategy.ocp_feedback]`` holds OCP options beside its gain: a misspelt ``tuning``
+    there is named with its suggestion too (a property test's find)."""
+    for name in ("paper-start-stop.toml", "paper-gain-tuning.toml"):
+        shutil.copy(PROBLEMS / name, tmp_path / name)
+    (tmp_path / "reference-vehicle.toml").write_text(VEHICLE)
+    p = tmp_path / "paper-start-stop.toml"
+    text = p.read_text()
+    edit = ('[strategy.ocp_feedback]\ntuning = "', '[strategy.ocp_feedback]\nuning = "')
+    assert edit[0] in text
+    p.write_text(text.replace(*edit))
+    _solve_and_validate(tmp_path, capsys, p, ["strategy.ocp_feedback.uning",
+                                              "did you mean 'tuning'?"])

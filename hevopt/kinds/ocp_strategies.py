@@ -226,10 +226,12 @@ def _parse_ocp_feedback_strategy(t: Table | None, ctx: ProblemContext) -> OCPStr
     for k in t.data:
         t.raw(k)
     t.done()
-    fb = parse_feedback_gain(Table(sub, ctx.file, t.prefix), ctx, "ocp_feedback")
     ot = Table(rest, ctx.file, t.prefix)
+    for k in gain_keys:  # known here too, so that a misspelt gain key gets its suggestion
+        ot.raw(k, None)
     fields = parse_ocp_table(ot)
     ot.done()
+    fb = parse_feedback_gain(Table(sub, ctx.file, t.prefix), ctx, "ocp_feedback")
     return OCPStrategyOptions(fields=fields, feedback=fb,
                               source=_source(t, ctx, "strategy.ocp_feedback"))
 
