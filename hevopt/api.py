@@ -2,16 +2,38 @@
 
 from __future__ import annotations
 
+from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, TypeAlias
 
+from .params import VehicleParams, load_vehicle
 from .problem import Problem, kind_module, load_problem
 
-__all__ = ["solve"]
+if TYPE_CHECKING:  # the kinds import numpy and CasADi: not at start-up
+    from .kinds.analysis import AnalysisResult
+    from .kinds.event import EventResult
+    from .kinds.ocp import OCPResult
+    from .kinds.tuning import TuningResult
+
+    Result: TypeAlias = AnalysisResult | TuningResult | EventResult | OCPResult
+    """What :func:`solve` returns: the result of the problem's kind (``compare`` gives an
+    :class:`EventResult`)."""
+
+__all__ = ["reference_vehicle", "solve"]
+
+REFERENCE_VEHICLE = "reference-vehicle.toml"
+"""The reference vehicle shipped as package data (``hevopt/data/``): a copy of the catalogue's
+``problems/reference-vehicle.toml``, which an installed package does not have."""
 
 
-def solve(problem: str | Path | Problem, *, progress: bool = False) -> Any:
+def solve(problem: str | Path | Problem, *, progress: bool = False) -> Result:
     """Solve a problem file (or a loaded :class:`Problem`) and return its result.
+
+    The result's type is the kind's (:class:`~hevopt.kinds.analysis.AnalysisResult`,
+    :class:`~hevopt.kinds.tuning.TuningResult`, :class:`~hevopt.kinds.event.EventResult`,
+    :class:`~hevopt.kinds.ocp.OCPResult`); the kind is known only once the problem is read,
+    so a type checker sees their union: narrow it with ``isinstance`` (all four are exported
+    from :mod:`hevopt`).
 
     Raises
     ------
@@ -21,4 +43,12 @@ def solve(problem: str | Path | Problem, *, progress: bool = False) -> Any:
         When the problem has no solution.
     """
     p = problem if isinstance(problem, Problem) else load_problem(problem)
-    return kind_module(p.kind).solve(p, progress=progress)
+    result: Result = kind_module(p.kind).solve(p, progress=progress)
+    return result
+
+
+def reference_vehicle() -> VehicleParams:
+    """The catalogue's reference vehicle (``problems/reference-vehicle.toml``, each number with
+    its source), read from the copy shipped in the package."""
+    with resources.as_file(resources.files("hevopt.data") / REFERENCE_VEHICLE) as path:
+        return load_vehicle(path)

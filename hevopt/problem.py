@@ -20,12 +20,20 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-from .config import MissingKeyError, Table, check_path, parse_with_suggestions, read_toml, recording_reads
+from .config import (
+    MissingKeyError,
+    Table,
+    _check_nesting,
+    check_path,
+    parse_with_suggestions,
+    read_toml,
+    recording_reads,
+)
 from .errors import ProblemError
 from .params import VEHICLE_TABLES, VehicleParams, load_vehicle, parse_vehicle
 
 __all__ = ["KIND_STRATEGIES", "KINDS", "Problem", "ProblemContext", "is_problem_file",
-           "kind_module", "load_problem", "validate_input"]
+           "kind_module", "load_problem", "problem_from_dict", "validate_input"]
 
 KINDS: dict[str, str] = {
     "analysis": "hevopt.kinds.analysis",
@@ -47,21 +55,38 @@ problem first names the strategy)."""
 
 @dataclass(frozen=True)
 class ProblemContext:
-    """What a kind's parser may need besides its tables."""
+    """What a kind's parser may need besides its tables.
+
+    ``file`` names the problem in messages; included files are looked for in ``include_dir``
+    (a problem from a dict: :func:`problem_from_dict`'s ``base_dir``, ``None`` when none was
+    given), else beside ``file``.
+    """
 
     file: Path
     kind: str
     vehicle: VehicleParams
+    include_dir: Path | None = None
+    from_dict: bool = False
 
     @property
     def base_dir(self) -> Path:
-        return self.file.parent
+        return self.include_dir if self.include_dir is not None else self.file.parent
 
     def resolve(self, t: Table, key: str, value: str) -> Path:
         """A path given in the file, relative to the file; it must be a regular file."""
+        _check_relative(t, key, value, self.from_dict and self.include_dir is None)
         p = _include(t, key, value, self.base_dir,
-                     "no such file (looked for it beside the problem file)")
+                     "no such file (looked for it in base_dir)" if self.from_dict
+                     else "no such file (looked for it beside the problem file)")
         return p.resolve()
+
+
+def _check_relative(t: Table, key: str, value: str, no_base: bool) -> None:
+    """A relative include of a problem from a dict needs a ``base_dir`` to be relative to."""
+    if no_base and isinstance(value, str) and value and "\0" not in value \
+            and not Path(value).is_absolute():
+        raise t.error(key, value, "an absolute path is expected, or pass base_dir= to "
+                                  "problem_from_dict for paths relative to it")
 
 
 def _include(t: Table, key: str, value: str, base: Path, absent: str) -> Path:
@@ -140,6 +165,54 @@ def load_problem(path: str | Path) -> Problem:
     return parse_with_suggestions(read_toml(file), lambda data: _parse_problem(data, file))
 
 
+def problem_from_dict(data: dict[str, Any], *, vehicle: VehicleParams | dict[str, Any] | str | Path
+                      | None = None, base_dir: str | Path | None = None,
+                      name: str | None = None) -> Problem:
+    """A problem from a dict laid out as a problem file, validated as :func:`load_problem` does.
+
+    Parameters
+    ----------
+    data
+        The problem file's tables (``kind`` and the kind's keys), as ``tomllib`` would give them.
+    vehicle
+        The vehicle, when ``data`` has no ``vehicle`` key: :class:`VehicleParams`, a dict laid
+        out as a vehicle file (validated by :func:`hevopt.params.parse_vehicle`) or the path
+        of a vehicle file (as :func:`hevopt.load_vehicle` opens it). Not both.
+    base_dir
+        The folder the dict's relative includes (``vehicle``, ``tuning``, ``gains``) are
+        relative to; without it, a relative include is an error.
+    name
+        Names the dict in error messages (default ``"<dict>"``) and is the problem's ``name``
+        when ``data`` has none (default: the kind).
+
+    Raises
+    ------
+    ProblemError
+        One line, as for a file, naming ``name`` (or ``"<dict>"``) as the file.
+    """
+    label = Path(name if name is not None else "<dict>")
+    inc = Path(base_dir) if base_dir is not None else None
+    if isinstance(data, dict):
+        _check_nesting(data, label)
+    return parse_with_suggestions(data, lambda d: _parse_problem(
+        d, label, vehicle=vehicle, include_dir=inc, from_dict=True, default_name=name))
+
+
+def _dict_vehicle(t: Table, given: VehicleParams | dict[str, Any] | str | Path,
+                  label: Path) -> VehicleParams:
+    if t.has("vehicle"):
+        raise t.error("vehicle", t.raw("vehicle"), "give the vehicle in the dict or as "
+                                                   "vehicle=, not both")
+    if isinstance(given, VehicleParams):
+        return given
+    if isinstance(given, dict):
+        return parse_vehicle(given, f"{label}:vehicle")
+    if isinstance(given, str | Path):
+        return load_vehicle(given)
+    raise ProblemError(label, "vehicle", given, "VehicleParams, a dict laid out as a vehicle "
+                                                "file or a vehicle file's path is expected")
+
+
 def validate_input(path: str | Path) -> str:
     """Validate a problem file with all it includes, or a vehicle file: ``hevopt validate``.
 
@@ -181,20 +254,30 @@ def _shown(p: Path, base: Path) -> str:
         return str(p)
 
 
-def _parse_problem(data: dict[str, Any], file: Path) -> Problem:
+def _parse_problem(data: dict[str, Any], file: Path, *,
+                   vehicle: VehicleParams | dict[str, Any] | str | Path | None = None,
+                   include_dir: Path | None = None, from_dict: bool = False,
+                   default_name: str | None = None) -> Problem:
     t = Table(data, file)
     kind = t.string("kind", choices=KINDS)
-    name = t.string("name", file.stem)
+    name = t.string("name", (default_name or kind) if from_dict else file.stem)
     from .outputs import output_slug
 
     output_slug(name, file)  # it names results/<slug>/: a name that cannot is bad input
     description = t.string("description", "")
-    vref = t.path("vehicle")
-    vpath = _include(t, "vehicle", vref, file.parent, "a vehicle file relative to the problem "
-                     "file is expected; none is there")
-    vehicle = load_vehicle(vpath)
-    ctx = ProblemContext(file=file, kind=kind, vehicle=vehicle)
+    if vehicle is not None:
+        params = _dict_vehicle(t, vehicle, file)
+    else:
+        vref = t.path("vehicle")
+        _check_relative(t, "vehicle", vref, from_dict and include_dir is None)
+        vpath = _include(t, "vehicle", vref, file.parent if include_dir is None else include_dir,
+                         "a vehicle file relative to base_dir is expected; none is there"
+                         if from_dict else "a vehicle file relative to the problem file is "
+                         "expected; none is there")
+        params = load_vehicle(vpath)
+    ctx = ProblemContext(file=file, kind=kind, vehicle=params, include_dir=include_dir,
+                         from_dict=from_dict)
     spec = kind_module(kind).parse(t, ctx)
     t.done()
-    return Problem(name=name, kind=kind, file=file, vehicle=vehicle, spec=spec,
+    return Problem(name=name, kind=kind, file=file, vehicle=params, spec=spec,
                    description=description)

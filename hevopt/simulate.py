@@ -66,6 +66,7 @@ __all__ = [
     "CONTROLLER_LOG",
     "CTRL_PARAMS",
     "EVENTS",
+    "EVENT_DEFAULTS",
     "GRAVITY_M_S2",
     "LOG_NAMES",
     "NOMINAL",
@@ -93,6 +94,17 @@ EVENTS = ("start", "stop")
 PROFILES = ("linear", "cubic", "quintic")
 GRAVITY_M_S2 = 9.80665
 """Standard gravity (m/s^2, CGPM 1901)."""
+
+_BY_EVENT: float = float("nan")
+"""Default of the :class:`EventSpec` fields that depend on the event (:data:`EVENT_DEFAULTS`);
+recognised by identity, so a caller's own NaN is not taken for it."""
+
+EVENT_DEFAULTS: dict[str, dict[str, float]] = {
+    "start": {"ramp_time_s": 1.0, "pre_time_s": 0.1, "fire_delay_s": 0.05, "fire_ramp_s": 0.1},
+    "stop": {"ramp_time_s": 0.8, "pre_time_s": 0.5, "fire_delay_s": 0.0, "fire_ramp_s": 0.03},
+}
+"""The event-dependent defaults of :class:`EventSpec` (s): ``problems/paper-start-stop.toml``'s
+``[start]`` and ``[stop]``."""
 
 
 @dataclass(frozen=True)
@@ -136,22 +148,41 @@ class EventSpec:
         angle. Off reproduces the paper's scheme (and is better on this plant: the damper
         delays the ripple on its way to the carrier).
 
-    The defaults of the controller and simulation fields are the settings of
-    ``problems/paper-start-stop.toml``, where each is sourced.
+    Defaults. Every field but ``event`` has one: the setting of ``problems/paper-start-stop.toml``
+    (where each is sourced), so ``EventSpec("start")`` is that file's start. The catalogue
+    files still set every value explicitly; these defaults serve Python callers.
+
+    * cruise: ``speed_m_s`` 30 km/h (assumption: urban electric-mode cruise; the paper gives
+      no speed), ``rolling_resistance`` 0.010 (passenger-car tyre on asphalt, 0.008-0.012),
+      ``drag_area_m2`` 0.60 (C_d A of a compact sedan), ``air_density_kg_m3`` 1.2 (ISO 2533
+      atmosphere near sea level, 20 C);
+    * ``profile`` ``"cubic"`` (acceleration continuous), ``rest_crank_rad`` 90 deg (balanced
+      rest position of an inline 4), ``duration_s`` 1.5 s (start: ramp, ignition, 0.4 s of
+      idle);
+    * by event (:data:`EVENT_DEFAULTS`), start / stop: ``ramp_time_s`` 1.0 / 0.8 s (problem
+      parameters: the paper says the stop is quicker), ``pre_time_s`` 0.1 / 0.5 s (steady
+      cruise; idle long enough for the start-up transient to settle), ``fire_delay_s`` 0.05 /
+      0 s (ignition about one cycle after reaching idle; a stop has none), ``fire_ramp_s``
+      0.1 / 0.03 s (combustion builds up over about one engine cycle at 1000 rpm; dies within
+      one firing interval);
+    * controller: ``control_period_s`` 1 ms (1 kHz, zero-order hold), ``substeps`` 2
+      (``a_x`` converges to 6e-7 m/s^2), ``delay_periods`` 1 (one period of computation
+      delay), ``speed_loop_hz`` 0.5 Hz and ``speed_loop_damping`` 1.0 (assumptions, see the
+      file), ``lead_compensation`` off (the paper's scheme).
     """
 
     event: str
-    speed_m_s: float
-    ramp_time_s: float
-    profile: str
-    pre_time_s: float
-    duration_s: float
-    fire_delay_s: float
-    fire_ramp_s: float
-    rest_crank_rad: float
-    rolling_resistance: float
-    drag_area_m2: float
-    air_density_kg_m3: float
+    speed_m_s: float = 30.0 * (1 / 3.6)  # as the files' speed_kmh is converted
+    ramp_time_s: float = _BY_EVENT
+    profile: str = "cubic"
+    pre_time_s: float = _BY_EVENT
+    duration_s: float = 1.5
+    fire_delay_s: float = _BY_EVENT
+    fire_ramp_s: float = _BY_EVENT
+    rest_crank_rad: float = math.pi / 2
+    rolling_resistance: float = 0.010
+    drag_area_m2: float = 0.60
+    air_density_kg_m3: float = 1.2
     control_period_s: float = 1e-3
     substeps: int = 2
     delay_periods: int = 1
@@ -162,6 +193,9 @@ class EventSpec:
     def __post_init__(self) -> None:
         if self.event not in EVENTS:
             raise ValueError(f"event must be one of {EVENTS}")
+        for name, value in EVENT_DEFAULTS[self.event].items():
+            if getattr(self, name) is _BY_EVENT:  # identity: the sentinel, not any NaN
+                object.__setattr__(self, name, value)
         if self.profile not in PROFILES:
             raise ValueError(f"profile must be one of {PROFILES}")
         if self.delay_periods not in (0, 1):
