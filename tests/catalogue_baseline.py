@@ -31,7 +31,11 @@ OCP_RTOL = 1e-6
 
 VOLATILE = re.compile(r"(^|_)(wall|real_time_factor|created_utc)|^(outputs|generator|versions)$")
 """Keys whose values change from run to run (timings, file hashes, versions); and below a
-``stats`` table, every key in seconds (``*_s``: how long a phase took)."""
+``stats`` table, every key in seconds (``*_s``: how long a phase took) and where work ran
+(``prepare``, ``sweep``: which process solved which OCP, or none when an earlier solve in the
+same process was re-used)."""
+
+PLACEMENT = {"prepare", "sweep"}
 
 OCP_PATH = re.compile(r"(^|\.)(ocp|ocp_feedback)(\.|$)")
 OCP_COMPARED = re.compile(r"(objective|peak_abs_accel)")
@@ -52,7 +56,7 @@ def strip(doc: Any, in_stats: bool = False) -> Any:
     """``doc`` without its volatile keys and absolute paths."""
     if isinstance(doc, dict):
         return {k: strip(v, k == "stats" or in_stats) for k, v in doc.items()
-                if not (VOLATILE.search(k) or (in_stats and k.endswith("_s")))}
+                if not (VOLATILE.search(k) or (in_stats and (k.endswith("_s") or k in PLACEMENT)))}
     if isinstance(doc, list):
         return [strip(v, in_stats) for v in doc]
     if isinstance(doc, str) and doc.startswith("/"):
