@@ -24,7 +24,7 @@ def _run(tmp: Path, problem_text: str, vehicle_text: str | None = VEHICLE, capsy
     prob = tmp / "p.toml"
     prob.write_text(problem_text)
     out = tmp / "out"
-    status = main(["solve", str(prob), "--out", str(out), "--quiet"])
+    status = main(["solve", str(prob), "--out", str(out), "--quiet", "--no-figures"])  # errors, not figures
     return status, out
 
 

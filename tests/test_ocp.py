@@ -344,6 +344,7 @@ def _ripple_measure(sol, path):
     return float(np.sum(a**2 * np.diff(sol.t_s)))
 
 
+@pytest.mark.slow  # a solve with its own compiled stage functions
 def test_ripple_robust_term_lowers_the_plans_ripple_exposure(small_start):
     problem, setup, _, sol = small_start
     spec = problem.spec
@@ -380,6 +381,7 @@ def _crank_measure(sol, path, setup):
     return float(np.sum(a**2 * np.diff(sol.t_s)))
 
 
+@pytest.mark.slow  # a solve with its own compiled stage functions
 def test_crank_robust_term_lowers_the_plans_crank_error_exposure(small_start):
     """The plan's exposure to a crank-angle error of the compensation, and so the peak |a_x|
     of ``ocp_feedback`` with a 5 degree error, fall with the crank-robustness term."""
@@ -407,6 +409,7 @@ def test_crank_robust_weight_is_read_from_the_file(tmp_path):
         load_problem(bad)
 
 
+@pytest.mark.slow  # a solve with its own compiled stage functions
 def test_a_solution_warm_starts_another_cranking_time_phase_by_phase(small_start):
     problem, setup, nlp, sol = small_start
     spec = problem.spec
