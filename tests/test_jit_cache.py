@@ -55,6 +55,21 @@ def _plant(path, marker) -> None:
     src.unlink()
 
 
+def _planted_with_forged_manifest(cache, tmp_path):
+    """A compiled tiny function whose cached library is replaced by a planted one, with its
+    manifest entry forged to match, as whoever planted it could; ``(function, marker)``."""
+    marker = tmp_path / "planted-constructor-ran"
+    f = _tiny()
+    compile_functions([f])
+    (lib,) = _cached(cache)
+    _plant(lib, marker)
+    manifest = cache / "manifest.json"
+    doc = json.loads(manifest.read_text())
+    doc["libraries"][lib.name]["library_sha256"] = hashlib.sha256(lib.read_bytes()).hexdigest()
+    manifest.write_text(json.dumps(doc))
+    return f, marker
+
+
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
     d = tmp_path / "jit"
@@ -115,17 +130,7 @@ def test_a_planted_library_is_never_loaded(cache, tmp_path):
 def test_a_cache_others_can_write_is_not_trusted(cache, tmp_path, capsys, mode):
     """Even a planted library with a manifest entry that matches it is not loaded from a
     folder others can write: the compile goes to a private folder, one line says so."""
-    marker = tmp_path / "planted-constructor-ran"
-    f = _tiny()
-    compile_functions([f])
-    (lib,) = _cached(cache)
-    _plant(lib, marker)
-    manifest = cache / "manifest.json"
-    if manifest.exists():  # forge the entry, as whoever planted the library could
-        doc = json.loads(manifest.read_text())
-        doc["libraries"][lib.name]["library_sha256"] = hashlib.sha256(
-            lib.read_bytes()).hexdigest()
-        manifest.write_text(json.dumps(doc))
+    f, marker = _planted_with_forged_manifest(cache, tmp_path)
     cache.chmod(mode)
     capsys.readouterr()
     (g,), note = compile_functions([f])
@@ -210,15 +215,7 @@ def test_a_cache_owned_by_another_user_is_not_trusted(cache, tmp_path, capsys, m
     check) is not read: a planted library with a forged manifest entry is never loaded."""
     import hevopt.jitcache
 
-    marker = tmp_path / "planted-constructor-ran"
-    f = _tiny()
-    compile_functions([f])
-    (lib,) = _cached(cache)
-    _plant(lib, marker)
-    manifest = cache / "manifest.json"
-    doc = json.loads(manifest.read_text())
-    doc["libraries"][lib.name]["library_sha256"] = hashlib.sha256(lib.read_bytes()).hexdigest()
-    manifest.write_text(json.dumps(doc))
+    f, marker = _planted_with_forged_manifest(cache, tmp_path)
     other = os.geteuid() + 4242
     monkeypatch.setattr(hevopt.jitcache.os, "geteuid", lambda: other)
     capsys.readouterr()
