@@ -256,8 +256,15 @@ def discrete_loop(plant_ct: Any, gain: float, sample_time_s: float, delay_sample
     plant = control.ss(plant_ct)
     if plant.ninputs != 1 or plant.noutputs != 1:
         raise ValueError("discrete_loop needs a SISO plant; use input_loop_margins for MIMO")
-    pd = control.c2d(plant, sample_time_s, method="zoh")
-    return control.series(_delay_ss(delay_samples, sample_time_s), float(gain) * pd)
+    if delay_samples < 0:
+        raise ValueError(f"delay_samples must be >= 0, not {delay_samples}")
+    from .discrete import discrete_loop as sampled_loop
+
+    # hevopt's loops add their feedback (u = K y, here K = -gain): negated for 1 + L = 0
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (plant.A, plant.B, plant.C, plant.D))
+    if np.any(D):
+        raise ValueError("discrete_loop needs a strictly proper plant (D = 0)")
+    return -sampled_loop(A, B, np.array([[-float(gain)]]), C, sample_time_s, delay_samples)
 
 
 # ---------------------------------------------------------------------------------------------
