@@ -143,6 +143,7 @@ METRIC_UNITS: Mapping[str, str] = {
     "mg1_peak_torque_nm": "N m", "mg2_peak_torque_nm": "N m", "limited_fraction": "-",
     "battery_limited_fraction": "-", "engine_speed_error_rpm": "rpm",
     "peak_engine_rpm": "rpm", "peak_time_s": "s",
+    "speed_fluctuation_rpm": "rpm", "speed_fluctuation_engine_rpm": "rpm",
     "peak_abs_accel_driveline": "m/s^2", "peak_abs_accel_mounts": "m/s^2",
     "peak_share_driveline": "-", "peak_share_mounts": "-", "peak_path": "-",
     "seat_peak_abs_ax": "m/s^2", "seat_peak_abs_az": "m/s^2", "peak_abs_az": "m/s^2",
@@ -184,6 +185,9 @@ class EventMetrics(Record):
         Peak |engine speed - planned speed|.
     peak_engine_rpm, peak_time_s
         The engine speed and the time at the peak |a_x|.
+    speed_fluctuation_rpm, speed_fluctuation_engine_rpm
+        The crank speed's largest swing over a firing interval and the mean speed there
+        (:func:`hevopt.pathmetrics.speed_fluctuation`).
     peak_abs_accel_driveline, peak_abs_accel_mounts, peak_share_driveline, peak_share_mounts,
     peak_path, seat_peak_abs_ax, seat_peak_abs_az, peak_abs_az, peak_abs_pitch_accel_rad_s2
         Vehicle plant only: the transfer paths, the seat and the body's vertical and pitch
@@ -212,6 +216,8 @@ class EventMetrics(Record):
     engine_speed_error_rpm: float
     peak_engine_rpm: float | None = omit_none()
     peak_time_s: float | None = omit_none()
+    speed_fluctuation_rpm: float | None = omit_none()
+    speed_fluctuation_engine_rpm: float | None = omit_none()
     peak_abs_accel_driveline: float | None = omit_none()
     peak_abs_accel_mounts: float | None = omit_none()
     peak_share_driveline: float | None = omit_none()
@@ -303,7 +309,8 @@ def _electrical(p_mech: np.ndarray, eff: float) -> np.ndarray:
 
 
 def event_metrics(t_s: np.ndarray, signals: Mapping[str, np.ndarray], *, event: str,
-                  idle_speed_rad_s: float, efficiency: tuple[float, float]) -> EventMetrics:
+                  idle_speed_rad_s: float, efficiency: tuple[float, float],
+                  cylinders: int = 4) -> EventMetrics:
     """Metrics over ``t >= 0`` of an event's uniformly sampled time series.
 
     Parameters
@@ -320,6 +327,8 @@ def event_metrics(t_s: np.ndarray, signals: Mapping[str, np.ndarray], *, event: 
         Idle speed (rad/s).
     efficiency
         Mean motor + inverter efficiency of MG1 and MG2.
+    cylinders
+        The engine's cylinders (its firing interval, for the speed fluctuation).
     """
     t = np.asarray(t_s, dtype=float)
     dt = float(t[1] - t[0])
@@ -371,7 +380,7 @@ def event_metrics(t_s: np.ndarray, signals: Mapping[str, np.ndarray], *, event: 
                                                > 0.5)),
         engine_speed_error_rpm=float(np.max(np.abs(
             w_e - np.asarray(signals["w_ref"])[win])) * 60 / (2 * math.pi)),
-        **dataclasses.asdict(path_metrics(t, signals)),
+        **dataclasses.asdict(path_metrics(t, signals, cylinders=cylinders)),
     )
 
 

@@ -128,7 +128,8 @@ class EngineParams:
     ivc_deg_abdc
         Intake valve closing, crank degrees after bottom dead centre.
     intake_pressure_pa
-        Manifold pressure while motoring (Pa, absolute).
+        Manifold pressure while cranking (Pa, absolute): the throttle passes more air than the
+        slowly turning engine draws, so the manifold sits near ambient.
     polytropic_exponent
         Exponent n of p V^n = const during compression and expansion.
     reciprocating_mass_kg
@@ -150,6 +151,13 @@ class EngineParams:
         motored gas torque.
     firing_peak_deg_atdc
         Crank angle after each firing TDC at which the firing ripple peaks (deg).
+    idle_manifold_pressure_pa
+        Manifold pressure at idle speed with the throttle at its idle opening (Pa, absolute),
+        or ``None`` for a manifold that stays at ``intake_pressure_pa`` at every speed. With a
+        value, the manifold follows the quasi-steady balance of a choked throttle (constant
+        air flow) and the engine's draw (proportional to pressure times speed):
+        ``p = min(intake_pressure_pa, idle_manifold_pressure_pa * idle_speed / |omega|)``,
+        smoothed (see :func:`hevopt.models.engine.manifold_pressure`).
     friction_smoothing_rad_s
         Speed scale of the smooth sign ``tanh(w / w_s)`` that regularises the friction torque
         at rest, so that the model is differentiable (rad/s; numerical, not physical).
@@ -173,6 +181,7 @@ class EngineParams:
     firing_ripple_nm: float
     firing_peak_deg_atdc: float = 30.0
     friction_smoothing_rad_s: float = 0.5
+    idle_manifold_pressure_pa: float | None = None
 
 
 @dataclass(frozen=True)
@@ -322,7 +331,13 @@ def _engine(t: Table) -> EngineParams:
         firing_ripple_nm=t.number("firing_ripple_nm", nonnegative=True),
         firing_peak_deg_atdc=t.number("firing_peak_deg_atdc", 30.0, lo=0.0, hi=90.0),
         friction_smoothing_rad_s=t.number("friction_smoothing_rad_s", 0.5, positive=True),
+        idle_manifold_pressure_pa=t.number("idle_manifold_pressure_pa", None, positive=True),
     )
+    if (out.idle_manifold_pressure_pa is not None
+            and out.idle_manifold_pressure_pa > out.intake_pressure_pa):
+        raise t.error("idle_manifold_pressure_pa", out.idle_manifold_pressure_pa,
+                      f"at most intake_pressure_pa ({out.intake_pressure_pa:g} Pa): the throttle "
+                      "at idle cannot raise the manifold above its cranking pressure")
     if out.conrod_m <= out.stroke_m / 2:
         raise t.error("conrod_m", out.conrod_m, "the con-rod must be longer than the crank radius")
     t.done()

@@ -8,7 +8,10 @@ What an analysis problem with ``plant = "vehicle"`` reports (:func:`vehicle_mode
 * the paper's 13-DOF configuration (driveline locked to the housing, the body's fore-aft
   motion held) mode by mode against Table 3, matched by the coordinate that names each mode;
 * optionally the identification of the unknown numbers (:func:`hevopt.identify.identify_modes`):
-  each parameter's prior, value, bounds and whether Table 3 determines it.
+  each parameter's prior, value, bounds and whether Table 3 determines it;
+* the steady responses at the paper's 1000 and 1400 rpm (``steady_rpm``): the spectrum of the
+  powertrain's vertical acceleration, its peaks beside Tables 4-5
+  (:func:`hevopt.identify.steady_response`).
 
 Frequencies in Hz, energy shares dimensionless (each mode's shares sum to 1).
 """
@@ -26,8 +29,10 @@ from .identify import (
     TABLE3,
     FittedParameter,
     IdentificationResult,
+    SteadyResponse,
     identify_modes,
     match_modes,
+    steady_response,
 )
 from .models.vehicle import (
     PAPER_13DOF_FIXED,
@@ -67,12 +72,16 @@ class VehiclePlantSpec:
         reproduces the identification behind the reference vehicle file.
     starts
         Number of starts of the fit (the prior, then fixed pseudo-random points).
+    steady_rpm
+        Engine speeds (rpm) of the steady responses compared with the paper's Tables 4-5
+        (empty for none).
     """
 
     fixed: tuple[str, ...] = ()
     identify: bool = False
     prior: str = "vehicle"
     starts: int = 1
+    steady_rpm: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -110,6 +119,9 @@ class VehicleModesRecord(Record):
     identified: tuple[FittedParameter, ...] = ()
     """The identified parameters (when the problem asks for the identification)."""
     identification: IdentificationResult | None = None
+    steady: tuple[SteadyResponse, ...] = ()
+    """Steady responses at the problem's ``steady_rpm``, beside Tables 4-5 (with the vehicle
+    file's numbers, or the identified ones when the problem identifies)."""
 
 
 def vehicle_modes(v: VehicleParams, spec: VehiclePlantSpec) -> VehicleModesRecord:
@@ -149,6 +161,7 @@ def vehicle_modes(v: VehicleParams, spec: VehiclePlantSpec) -> VehicleModesRecor
             raise NoSolutionError(f"the identification against Table 3 did not converge "
                                   f"({ident.solver_status})", solver_status=ident.solver_status)
         identified = ident.parameters
+    steady = tuple(steady_response(v, rpm) for rpm in spec.steady_rpm)
     return VehicleModesRecord(
         dofs=tuple(VEHICLE_DOFS), fixed=tuple(spec.fixed),
         modes_hz=tuple(float(modes.frequencies_hz[i]) for i in elastic),
@@ -156,15 +169,29 @@ def vehicle_modes(v: VehicleParams, spec: VehiclePlantSpec) -> VehicleModesRecor
         mode_energy_share=tuple(tuple(float(x) for x in modes.energy_share[i]) for i in elastic),
         free_dofs=tuple(m.dofs), rigid_modes=int(len(modes.frequencies_hz) - elastic.size),
         paper_hz=tuple(rows), paper_max_abs_error=max(errors) if errors else None,
-        identified=identified, identification=ident)
+        identified=identified, identification=ident, steady=steady)
+
+
+STEADY_RPM = (1000.0, 1400.0)
+"""The paper's steady speeds (Sec. 3.2: idle, where the engine is fired, and charging)."""
+
+
+def _steady_rpm(vt: Table) -> tuple[float, ...]:
+    rpm = tuple(vt.numbers("steady_rpm", STEADY_RPM, max_length=8))
+    for r in rpm:
+        if not 300.0 <= r <= 6000.0:
+            raise vt.error("steady_rpm", list(rpm), "engine speeds of 300-6000 rpm")
+    return rpm
 
 
 def parse_plant(t: Table, vehicle: VehicleParams, *, identify: bool = False
                 ) -> tuple[str, VehiclePlantSpec | None]:
     """The top-level ``plant`` key and the ``[vehicle_plant]`` table of a problem file.
 
-    ``[vehicle_plant]`` holds ``fixed`` (coordinates held) and, where ``identify`` allows it,
-    ``identify`` (bool), ``prior`` (``"vehicle"`` or ``"reference"``) and ``starts`` (1-8).
+    ``[vehicle_plant]`` holds ``fixed`` (coordinates held) and, where ``identify`` allows it
+    (an analysis), ``identify`` (bool), ``prior`` (``"vehicle"`` or ``"reference"``), ``starts``
+    (1-8) and ``steady_rpm`` (engine speeds of the steady responses, 300-6000 rpm; default the
+    paper's 1000 and 1400).
     """
     plant = t.string("plant", "driveline", choices=PLANTS)
     vt = t.table("vehicle_plant", None)
@@ -178,7 +205,7 @@ def parse_plant(t: Table, vehicle: VehicleParams, *, identify: bool = False
                                       "([powertrain], [[mounts]], [mount_damping], [body], "
                                       '[suspension]); use plant = "driveline" or add them')
     if vt is None:
-        return plant, VehiclePlantSpec()
+        return plant, VehiclePlantSpec(steady_rpm=STEADY_RPM if identify else ())
     fixed = vt.strings("fixed", (), choices=VEHICLE_DOFS)
     if len(set(fixed)) != len(fixed):
         raise vt.error("fixed", list(fixed), "each coordinate at most once")
@@ -186,6 +213,7 @@ def parse_plant(t: Table, vehicle: VehicleParams, *, identify: bool = False
     if identify:
         spec = VehiclePlantSpec(fixed=spec.fixed, identify=vt.boolean("identify", False),
                                 prior=vt.string("prior", "vehicle", choices=("vehicle", "reference")),
-                                starts=vt.integer("starts", 1, lo=1, hi=8))
+                                starts=vt.integer("starts", 1, lo=1, hi=8),
+                                steady_rpm=_steady_rpm(vt))
     vt.done()
     return plant, spec

@@ -10,9 +10,11 @@ import pytest
 
 from hevopt.models.engine import (
     ENGINE_PARAMS,
+    cylinder_kinematics,
     engine_param_vector,
     engine_torque,
     engine_torque_numeric,
+    manifold_pressure,
 )
 from hevopt.plant import (
     PLANT_EXOGENOUS,
@@ -78,6 +80,55 @@ def test_intake_pressure_scales_the_compression_torque(vehicle):
         vehicle.with_changes(intake_pressure_pa=0.5 * vehicle.engine.intake_pressure_pa).engine,
         CYCLE, 0.0)["T_gas"]
     assert 0.3 * np.ptp(base) < np.ptp(half) < 0.8 * np.ptp(base)
+
+
+def _manifold(e, omega):
+    p = engine_param_vector(e)
+    w = ca.SX.sym("w")
+    fn = ca.Function("p_man", [w], [manifold_pressure(w, dict(zip(ENGINE_PARAMS, ca.vertsplit(
+        ca.DM(p)), strict=True)))])
+    return np.array([float(fn(x)) for x in np.atleast_1d(omega)])
+
+
+def test_manifold_is_ambient_when_cranking_and_at_idle_pressure_when_idling(vehicle):
+    """The choked-throttle balance: the cranking pressure at rest, the idle pressure at idle
+    speed, falling monotonically in between; without an idle pressure, constant."""
+    e = vehicle.engine
+    assert e.idle_manifold_pressure_pa == pytest.approx(35000.0)
+    w = np.linspace(0.0, 2 * e.idle_speed_rad_s, 201)
+    p = _manifold(e, w)
+    assert p[0] == pytest.approx(e.intake_pressure_pa, rel=1e-4)
+    assert _manifold(e, e.idle_speed_rad_s)[0] == pytest.approx(35000.0, rel=1e-4)
+    assert np.all(np.diff(p) < 0)
+    # above idle the sharp balance p_idle * w_idle / w, within 1e-3
+    hi = w > 1.2 * e.idle_speed_rad_s
+    assert np.allclose(p[hi], 35000.0 * e.idle_speed_rad_s / w[hi], rtol=1e-3)
+    assert np.allclose(_manifold(vehicle.with_changes(idle_manifold_pressure_pa=None).engine, w),
+                       e.intake_pressure_pa)
+
+
+def test_idle_compression_torque_follows_the_manifold(vehicle):
+    """At idle the trapped charge is at the idle manifold pressure, so the closed-valve gas
+    torque is that fraction of the cranking one (the gas-exchange term adds a little)."""
+    e = vehicle.engine
+    crank = engine_torque_numeric(e, CYCLE, 30.0)["T_gas"]
+    idle = engine_torque_numeric(e, CYCLE, e.idle_speed_rad_s)["T_gas"]
+    ratio = np.ptp(idle) / np.ptp(crank)
+    assert 0.25 < ratio < 0.45, ratio   # 35 / 101.3 = 0.345
+
+
+def test_cranking_compression_peak_matches_a_compression_test(vehicle):
+    """At the intake valve closing where this engine cranks, the motoring peak pressure lies in
+    a compression test's 10.5-14 bar at 200-300 rpm; at the early end of the timing range it
+    would not (21.9 bar): the excitation is not inflated to reach the paper's peaks."""
+    kin = cylinder_kinematics()
+    def peak_bar(e):
+        p = engine_param_vector(e)
+        v_ivc = float(kin(math.pi + math.radians(e.ivc_deg_abdc), p)[0])
+        v_tdc = float(kin(0.0, p)[0])
+        return e.intake_pressure_pa * (v_ivc / v_tdc) ** e.polytropic_exponent / 1e5
+    assert 10.5 <= peak_bar(vehicle.engine) <= 14.0
+    assert peak_bar(vehicle.with_changes(ivc_deg_abdc=61.0).engine) > 20.0
 
 
 def test_friction_is_odd_and_starts_at_breakaway(vehicle):

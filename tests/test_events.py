@@ -175,12 +175,15 @@ def test_every_strategy_beats_uncontrolled(nominal_runs):
                     < by["compensation"].metrics.peak_abs_accel)
 
 
-def test_uncontrolled_peaks_are_calibrated_to_the_paper(problem, nominal_runs):
-    """The one calibrated excitation parameter puts the uncontrolled peaks at the paper's
-    1.2 (start) and 1.3 (stop) m/s^2, +/- 0.15."""
+def test_uncontrolled_peaks_are_not_tuned_to_the_paper(problem, nominal_runs):
+    """Nothing is calibrated toward the paper's uncontrolled 1.2 (start) and 1.3 (stop) m/s^2:
+    with the sourced excitation the driveline plant's peaks sit well below them (about half),
+    and well above what the paper's controllers leave (the shake is there to fight)."""
     for ev, by in nominal_runs.items():
-        paper = problem.spec.paper[ev]["uncontrolled"]
-        assert abs(by["uncontrolled"].metrics.peak_abs_accel - paper) <= 0.15, ev
+        paper = problem.spec.paper[ev]
+        peak = by["uncontrolled"].metrics.peak_abs_accel
+        assert 0.25 * paper["uncontrolled"] < peak < 0.75 * paper["uncontrolled"], (ev, peak)
+        assert peak > paper["compensation_feedback"], (ev, peak)
 
 
 def test_events_reach_their_goal(nominal_runs, problem):

@@ -65,6 +65,22 @@ def test_a_wheel_alone_on_its_spring_and_tyre(vehicle):
     assert r.vehicle.modes_hz == pytest.approx((expected,), rel=1e-12)
 
 
+def test_steady_responses_beside_tables_4_and_5(free):
+    """By default the paper's 1000 and 1400 rpm: the engine's orders show where they must (the
+    second order at twice the crank frequency) and the peaks are listed against the tables."""
+    from hevopt.identify import TABLE4, TABLE5
+
+    steady = {sr.speed_rpm: sr for sr in free.vehicle.steady}
+    assert set(steady) == {1000.0, 1400.0}
+    for rpm, table in ((1000.0, TABLE4), (1400.0, TABLE5)):
+        peaks = {pk.label: pk for pk in steady[rpm].peaks}
+        assert [pk.label for pk in steady[rpm].peaks] == [label for label, _ in table]
+        assert peaks["Second order"].model_hz == pytest.approx(2 * rpm / 60, abs=0.5)
+        for pk in peaks.values():
+            assert pk.relative_error == pytest.approx(pk.model_hz / pk.paper_hz - 1)
+    assert _solve(steady_rpm=[]).vehicle.steady == ()
+
+
 def test_holding_dofs_removes_them(free):
     r = _solve(fixed=["body_pitch", "body_z", "body_roll"])
     vm = r.vehicle
@@ -88,6 +104,8 @@ def test_result_reads_back(free):
      "vehicle_plant.fixed", "at most once"),
     ({"vehicle_plant": {"fixed": []}}, "vehicle_plant", 'plant = "vehicle"'),
     ({"plant": "vehicle", "vehicle_plant": {"starts": 0}}, "vehicle_plant.starts", ">= 1"),
+    ({"plant": "vehicle", "vehicle_plant": {"steady_rpm": [100.0]}}, "vehicle_plant.steady_rpm",
+     "300-6000 rpm"),
 ])
 def test_bad_plant_keys_are_rejected(extra, key, allowed):
     data = {"kind": "analysis", "vehicle": "reference-vehicle.toml", **extra}

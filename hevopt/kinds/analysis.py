@@ -257,4 +257,10 @@ def _vehicle_lines(vm: VehicleModesRecord) -> list[str]:
         out.append(f"  identification ({ident.solver_status}, {ident.iterations} iterations): "
                    f"{seen} of {len(ident.parameters)} parameters determined by Table 3, the rest "
                    f"held at their prior" + (f"; at a bound: {', '.join(bound)}" if bound else ""))
+    for sr in vm.steady:
+        table = "Table 4" if abs(sr.speed_rpm - 1000) < abs(sr.speed_rpm - 1400) else "Table 5"
+        peaks = ", ".join(f"{pk.label} {pk.model_hz:.2f} ({100 * pk.relative_error:+.0f} %)"
+                          for pk in sr.peaks)
+        out.append(f"  steady {sr.speed_rpm:.0f} rpm, powertrain vertical acceleration, spectrum "
+                   f"peaks nearest the paper's {table} (Hz): {peaks}")
     return out

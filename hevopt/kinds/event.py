@@ -619,21 +619,30 @@ def summary(result: EventResult) -> str:
 
 
 def _path_lines(result: EventResult) -> list[str]:
-    """Where each peak comes from: the engine speed at it and, on the vehicle plant, the
-    transfer paths (each path's own peak, and its share of the body's peak)."""
+    """Where each peak comes from: the engine speed at it, where the crank speed fluctuates
+    most and, on the vehicle plant, the transfer paths (each path's own peak, and its share of
+    the body's peak)."""
     rows = [(ev, name, m) for ev, by in result.events.items() for name, m in by.items()]
     if not rows or rows[0][2].peak_engine_rpm is None:
         return []
+
+    def fluct(m: EventMetrics) -> str:
+        if m.speed_fluctuation_rpm is None or m.speed_fluctuation_engine_rpm is None:
+            return "-"
+        return f"{m.speed_fluctuation_rpm:.1f}@{m.speed_fluctuation_engine_rpm:.0f}"
+
     if rows[0][2].peak_abs_accel_driveline is None:
-        return ["  peak |a_x| at engine speed (rpm): " + ", ".join(
-            f"{ev} {name} {m.peak_engine_rpm:.0f}" for ev, name, m in rows)]
+        return ["  peak |a_x| at engine speed (rpm), largest crank speed swing (rpm@rpm): "
+                + ", ".join(f"{ev} {name} {m.peak_engine_rpm:.0f}, {fluct(m)}"
+                            for ev, name, m in rows)]
     out = ["  transfer paths (vehicle plant): peak |a_x| of each path alone (m/s^2), each "
-           "path's share of the body's peak, the engine speed there, the seat's peak",
+           "path's share of the body's peak, the engine speed there, the seat's peak, the "
+           "largest crank speed swing over a firing interval and the speed there (rpm@rpm)",
            f"  {'event':5s} {'strategy':22s} {'driveline':>9s} {'mounts':>7s} {'share':>11s} "
-           f"{'rpm':>5s} {'seat':>5s}"]
+           f"{'rpm':>5s} {'seat':>5s} {'crank swing':>11s}"]
     for ev, name, m in rows:
         share = f"{100 * (m.peak_share_driveline or 0):.0f}/{100 * (m.peak_share_mounts or 0):.0f} %"
         out.append(f"  {ev:5s} {name:22s} {m.peak_abs_accel_driveline:9.3f} "
                    f"{m.peak_abs_accel_mounts:7.3f} {share:>11s} {m.peak_engine_rpm:5.0f} "
-                   f"{m.seat_peak_abs_ax:5.2f}")
+                   f"{m.seat_peak_abs_ax:5.2f} {fluct(m):>11s}")
     return out

@@ -12,7 +12,9 @@ firing TDC, ``theta`` the crank angle from cylinder 1's firing TDC):
   cylinder volume ``V = V_c + A x`` with ``V_c = V_d / (CR - 1)``;
 * gas torque ``(p - p_amb) dV/dtheta`` (the crankcase is at ambient pressure). The pressure is
   ``p - p_amb = (p_in - p_amb) s_in(phi) + p_in sigma_c(phi) smax((V_ivc / V)^n - 1)``: the intake
-  pressure ``p_in`` from the gas-exchange TDC to the firing TDC (``s_in``), and, while the valves
+  manifold's pressure ``p_in`` (ambient while cranking, pumped down toward its idle value as the
+  speed rises: :func:`manifold_pressure`) from the gas-exchange TDC to the firing TDC
+  (``s_in``), and, while the valves
   are closed around the firing TDC (``sigma_c``), a polytropic ``p V^n = const`` rise from the
   trapped state at intake valve closing (volume ``V_ivc``), symmetric in expansion;
 * the inertia torque of the oscillating masses, ``-m x' x'' omega^2`` per cylinder (the part
@@ -56,6 +58,7 @@ __all__ = [
     "engine_param_vector",
     "engine_torque",
     "engine_torque_numeric",
+    "manifold_pressure",
 ]
 
 P_AMBIENT_PA = 101325.0
@@ -78,6 +81,9 @@ ENGINE_PARAMS = (
     "combustion_mean_nm",     # N m
     "firing_ripple_nm",       # N m
     "firing_peak_rad_atdc",   # rad after firing TDC
+    "manifold_throttled",     # 1: the manifold follows the idle throttle balance; 0: constant
+    "idle_manifold_pressure_pa",  # Pa absolute at idle speed
+    "idle_speed_rad_s",       # rad/s
 )
 """Order of the engine's parameter vector (SI units; angles in rad)."""
 
@@ -87,6 +93,29 @@ _STEP_WIDTH = 0.05
 around a TDC, where dV/dtheta vanishes, so the torque barely notices it."""
 _SMAX_WIDTH = 0.02
 """Width of the smooth max(0, (V_ivc/V)^n - 1) at valve closing (2 % of the intake pressure)."""
+_MANIFOLD_SHARPNESS = 8.0
+"""Exponent k of the smooth min(1, r) = r / (1 + r^k)^(1/k) of the manifold balance: within 1 %
+of the sharp minimum for r < 0.6 or r > 1.7, 8 % below it at the corner (r = 1)."""
+
+
+def manifold_pressure(omega: ca.SX, P: dict[str, ca.SX]) -> ca.SX:
+    """Intake manifold pressure (Pa, absolute) at crank speed ``omega`` (rad/s), quasi-steady.
+
+    With the throttle at its idle opening the air flow through it is choked (constant) while
+    the engine draws air in proportion to manifold pressure times speed, so at steady state
+    ``p = p_idle * omega_idle / |omega|``, capped by the cranking pressure ``p_crank`` (the
+    slowly turning engine cannot pump the manifold down): smoothly,
+    ``p = p_crank / (1 + (p_crank |omega| / (p_idle omega_idle))^k)^(1/k)``, which is
+    ``p_crank`` at rest and ``p_idle`` (within 1e-4 relative) at idle. The manifold's filling
+    lag (about 0.17 s at idle for a plenum of the engine's displacement) is left out. With
+    ``manifold_throttled = 0`` the pressure is ``p_crank`` at every speed.
+    """
+    p_crank = P["intake_pressure_pa"]
+    k = _MANIFOLD_SHARPNESS
+    w = ca.sqrt(omega * omega + 1.0)   # |omega| smoothed within 1 rad/s of rest
+    ratio = p_crank * w / (P["idle_manifold_pressure_pa"] * P["idle_speed_rad_s"])
+    throttled = p_crank / (1.0 + ratio ** k) ** (1.0 / k)
+    return p_crank + P["manifold_throttled"] * (throttled - p_crank)
 
 
 def engine_param_vector(e: EngineParams) -> np.ndarray:
@@ -102,7 +131,11 @@ def engine_param_vector(e: EngineParams) -> np.ndarray:
         friction_stribeck_rad_s=e.friction_stribeck_rad_s,
         friction_smoothing_rad_s=e.friction_smoothing_rad_s,
         combustion_mean_nm=e.combustion_mean_nm, firing_ripple_nm=e.firing_ripple_nm,
-        firing_peak_rad_atdc=math.radians(e.firing_peak_deg_atdc))
+        firing_peak_rad_atdc=math.radians(e.firing_peak_deg_atdc),
+        manifold_throttled=0.0 if e.idle_manifold_pressure_pa is None else 1.0,
+        idle_manifold_pressure_pa=(e.intake_pressure_pa if e.idle_manifold_pressure_pa is None
+                                   else e.idle_manifold_pressure_pa),
+        idle_speed_rad_s=e.idle_speed_rad_s)
     return np.array([values[k] for k in ENGINE_PARAMS], dtype=float)
 
 
@@ -144,7 +177,7 @@ def _cylinder_terms(phi: ca.SX, omega: ca.SX, P: dict[str, ca.SX], p: ca.SX,
     """Gas and inertia torque of one cylinder at cycle angle phi (N m)."""
     V, dV, _, dx, ddx = kin(phi, p)
     ivc = P["ivc_rad_abdc"]
-    p_in = P["intake_pressure_pa"]
+    p_in = manifold_pressure(omega, P)
     # Trapped volume at intake valve closing (IVC at phi = pi + ivc, before the firing TDC;
     # the crank's volume curve is 2 pi periodic).
     V_ivc = kin(math.pi + ivc, p)[0]
