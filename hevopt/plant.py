@@ -46,11 +46,13 @@ __all__ = [
     "VEHICLE_EXTRA_OUTPUTS",
     "PlantConfig",
     "VehicleLinearModel",
+    "VehicleModelPattern",
     "event_plant",
     "event_plant_parts",
     "index",
     "plant_param_vector",
     "vehicle_event_plant",
+    "vehicle_event_plant_generic",
     "vehicle_initial_state",
 ]
 
@@ -331,6 +333,56 @@ class VehicleLinearModel:
     def __hash__(self) -> int:
         return hash(self.key)
 
+    @property
+    def pattern(self) -> VehicleModelPattern:
+        """Where the matrices have nonzeros (:class:`VehicleModelPattern`)."""
+        return VehicleModelPattern.of(tuple(m != 0.0 for m in (self.A, self.B, self.C, self.D)))
+
+    def nonzeros(self, pattern: VehicleModelPattern) -> np.ndarray:
+        """The matrices' entries at ``pattern``'s places, column by column, matrix by matrix
+        (the ``m`` of :func:`vehicle_event_plant_generic`).
+
+        Raises
+        ------
+        ValueError
+            When the model has a nonzero outside ``pattern``.
+        """
+        parts = []
+        for m, mask in zip((self.A, self.B, self.C, self.D), pattern.masks, strict=True):
+            if m.shape != mask.shape or np.any(m[~mask] != 0.0):
+                raise ValueError("the vehicle model has nonzeros outside the pattern")
+            parts.append(m.T[mask.T])
+        return np.concatenate(parts)
+
+
+@dataclass(frozen=True, eq=False)
+class VehicleModelPattern:
+    """The sparsity of a :class:`VehicleLinearModel`'s four matrices (boolean masks), equal
+    and hashed by their content."""
+
+    masks: tuple[np.ndarray, ...]
+    key: str
+
+    @classmethod
+    def of(cls, masks: tuple[np.ndarray, ...]) -> VehicleModelPattern:
+        import hashlib
+
+        h = hashlib.sha256()
+        for m in masks:
+            h.update(str(m.shape).encode())
+            h.update(np.packbits(np.ascontiguousarray(m)).tobytes())
+        return cls(masks=tuple(np.array(m, dtype=bool) for m in masks), key=h.hexdigest())
+
+    @property
+    def count(self) -> int:
+        return int(sum(int(m.sum()) for m in self.masks))
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, VehicleModelPattern) and other.key == self.key
+
+    def __hash__(self) -> int:
+        return hash(self.key)
+
 
 @lru_cache(maxsize=16)
 def _vehicle_linearisation(fixed: tuple[str, ...], n_mounts: int) -> ca.Function:
@@ -363,6 +415,42 @@ def vehicle_event_plant(cylinders: int, fixed: tuple[str, ...], model: VehicleLi
     speed) and the motors' lags are added here. ``x``: ``PlantConfig("vehicle",
     fixed).states()``; ``p``: its ``params()``.
     """
+    x, u, w, p = _vehicle_symbols(fixed)
+    A, B, C, D = (ca.sparsify(ca.DM(ca.Sparsity.dense(*m.shape), m.ravel(order="F").tolist()))
+                  for m in (model.A, model.B, model.C, model.D))  # structural zeros cost nothing
+    return _vehicle_plant_function(cylinders, fixed, x, u, w, p, A, B, C, D, ())
+
+
+@lru_cache(maxsize=16)
+def vehicle_event_plant_generic(cylinders: int, fixed: tuple[str, ...],
+                                pattern: VehicleModelPattern) -> ca.Function:
+    """:func:`vehicle_event_plant` for every model of one sparsity ``pattern``: the model's
+    numbers are a fifth input ``m`` (:meth:`VehicleLinearModel.nonzeros`), so one compiled
+    function serves every variant of a vehicle (masses, mount rates, loss factors)."""
+    x, u, w, p = _vehicle_symbols(fixed)
+    m = ca.SX.sym("m", pattern.count)
+    mats = []
+    offset = 0
+    for mask in pattern.masks:
+        rows, cols = np.nonzero(mask.T)  # column-major, as CasADi stores them
+        sp = ca.Sparsity.triplet(mask.shape[0], mask.shape[1], cols.tolist(), rows.tolist())
+        mats.append(ca.SX(sp, m[offset:offset + rows.size]))
+        offset += rows.size
+    return _vehicle_plant_function(cylinders, fixed, x, u, w, p, *mats, (m,))
+
+
+def _vehicle_symbols(fixed: tuple[str, ...]) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    from .models.vehicle import free_dofs
+
+    n = len(free_dofs(fixed))
+    return (ca.SX.sym("x", 2 * n + 2), ca.SX.sym("u_cmd", len(PLANT_INPUTS)),
+            ca.SX.sym("w", len(PLANT_EXOGENOUS)), ca.SX.sym("p", 2 + len(ENGINE_PARAMS) + 3))
+
+
+def _vehicle_plant_function(cylinders: int, fixed: tuple[str, ...], x: ca.SX, u: ca.SX,
+                            w: ca.SX, p: ca.SX, A: ca.SX | ca.DM, B: ca.SX | ca.DM,
+                            C: ca.SX | ca.DM, D: ca.SX | ca.DM, extra: tuple[ca.SX, ...]
+                            ) -> ca.Function:
     from .models.vehicle import VEHICLE_OUTPUTS, free_dofs
 
     dofs = free_dofs(fixed)
@@ -371,13 +459,6 @@ def vehicle_event_plant(cylinders: int, fixed: tuple[str, ...], model: VehicleLi
     n = len(dofs)
     n2 = 2 * n
     ne = len(ENGINE_PARAMS)
-    x = ca.SX.sym("x", n2 + 2)
-    u = ca.SX.sym("u_cmd", len(PLANT_INPUTS))
-    w = ca.SX.sym("w", len(PLANT_EXOGENOUS))
-    p = ca.SX.sym("p", 2 + ne + 3)
-    A, B, C, D = (ca.DM(ca.Sparsity.dense(*m.shape), m.ravel(order="F").tolist())
-                  for m in (model.A, model.B, model.C, model.D))
-    A, B, C, D = (ca.sparsify(m) for m in (A, B, C, D))  # structural zeros cost nothing
     r_w, eta = p[0], p[1]
     pe = p[2:2 + ne]
     tau1, tau2, scale = p[2 + ne], p[3 + ne], p[4 + ne]
@@ -408,8 +489,9 @@ def vehicle_event_plant(cylinders: int, fixed: tuple[str, ...], model: VehicleLi
     if y.shape[0] != len(PLANT_OUTPUTS) + len(VEHICLE_EXTRA_OUTPUTS):
         raise RuntimeError("the vehicle event plant's outputs do not match their names")
     energy = ca.SX(0)  # the vehicle's stored energy: hevopt.models.vehicle.vehicle_model
-    return ca.Function("vehicle_event_plant", [x, u, w, p], [xdot, y, energy],
-                       ["x", "u_cmd", "w", "p"], ["xdot", "y", "energy"])
+    names = ["x", "u_cmd", "w", "p", *(f"m{i}" if i else "m" for i in range(len(extra)))]
+    return ca.Function("vehicle_event_plant", [x, u, w, p, *extra], [xdot, y, energy],
+                       names, ["xdot", "y", "energy"])
 
 
 def vehicle_initial_state(cfg: PlantConfig, pv: np.ndarray, *, theta0: float, w_e0: float,

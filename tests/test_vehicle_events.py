@@ -26,7 +26,8 @@ def vehicle_result():
 
     return hevopt.solve(_problem(plant="vehicle",
                                  robustness={"mount_stiffness_scale": [1.2],
-                                             "mount_loss_scale": [0.5]}))
+                                             "mount_loss_scale": [0.5],
+                                             "damper_damping_scale": [2.0]}))
 
 
 def test_vehicle_results_carry_the_paths_and_the_seat(vehicle_result):
@@ -38,11 +39,27 @@ def test_vehicle_results_carry_the_paths_and_the_seat(vehicle_result):
     assert 0 <= m.peak_engine_rpm <= 1100
     assert m.seat_peak_abs_ax > 0 and m.peak_abs_az > 0
     rob = vehicle_result.robustness["stop"]["compensation"]
-    assert set(rob) == {"nominal", "mounts+20%", "mount_loss-50%"}
+    assert set(rob) == {"nominal", "mounts+20%", "mount_loss-50%", "c_Dp+100%"}
     assert rob["mounts+20%"].peak_abs_accel != rob["nominal"].peak_abs_accel
+    # the damper's damping is what the compensation's success hinges on: doubled, the
+    # compensated stop shakes far less (the uncontrolled one only a little)
+    assert rob["c_Dp+100%"].peak_abs_accel < 0.7 * rob["nominal"].peak_abs_accel
+    unc = vehicle_result.robustness["stop"]["uncontrolled"]
+    assert abs(unc["c_Dp+100%"].peak_abs_accel / unc["nominal"].peak_abs_accel - 1) < 0.15
     data = json.loads(json.dumps(vehicle_result.to_json()))
     assert EventResult.from_json(data) == vehicle_result
     assert data["problem"]["spec"]["plant"] == {"kind": "vehicle", "fixed": []}
+
+
+def test_the_stop_crank_speed_fluctuates_most_near_400_rpm(vehicle_result):
+    """The paper's Fig. 9: the stop's crank speed fluctuates most "around 400 rpm". Here the
+    swing grows as the engine slows (each compression pulse acts on a slower crank, and the
+    manifold refills) and is largest over the last firing interval completed above 100 rpm."""
+    m = vehicle_result.events["stop"]["uncontrolled"]
+    assert 300.0 <= m.speed_fluctuation_engine_rpm <= 500.0
+    assert m.speed_fluctuation_rpm > 5.0
+    # far below that speed the body's peak: the crank's last swings as it comes to rest
+    assert m.peak_engine_rpm < m.speed_fluctuation_engine_rpm
 
 
 def test_the_driveline_plant_reports_where_the_peak_is_but_no_paths():

@@ -257,3 +257,36 @@ def test_outputs_and_fixed_dofs(vehicle):
     assert energy[0] > 0
     with pytest.raises(ValueError, match="unknown DOF"):
         V.free_dofs(("body_yaw",))
+
+
+def test_compiled_vehicle_period_matches_the_virtual_machine_and_serves_every_variant(vehicle):
+    """The vehicle plant's period is compiled once per sparsity pattern with the model's
+    numbers as an input: the same numbers as the virtual machine's period with the model as
+    constants, and a variant (stiffer mounts, more loss) re-uses the library."""
+    from hevopt.controller import CTRL_PARAMS, SCHEDULE
+    from hevopt.plant import PlantConfig
+    from hevopt.period import _bind_model, _compiled_vehicle_period, _period_expr
+
+    cfg = PlantConfig("vehicle")
+    nominal = cfg.linear_model(vehicle)
+    variant = cfg.linear_model(vehicle, mount_scale=1.2, mount_loss_scale=1.3)
+    assert variant.pattern == nominal.pattern and variant != nominal
+    compiled = _compiled_vehicle_period(4, 2, 1, cfg, nominal.pattern)
+    if compiled is None:
+        pytest.skip("no C compiler: the period runs in the virtual machine")
+    rng = np.random.default_rng(3)
+    nz = len(cfg.states()) + 3
+    args = [rng.normal(size=nz), rng.normal(size=len(SCHEDULE)), np.array([1.0, 20.0]),
+            np.abs(rng.normal(size=len(cfg.params()))) + 0.1,
+            np.abs(rng.normal(size=len(CTRL_PARAMS)))]
+    args[4][CTRL_PARAMS.index("Ts")] = 1e-3
+    for model in (nominal, variant):
+        vm = _period_expr(cfg.function(4, model), 4, 2, 1, cfg)
+        fast = _bind_model(_compiled_vehicle_period(4, 2, 1, cfg, model.pattern), model)
+        for a, b in zip(vm(*args), fast(*args), strict=True):
+            assert np.allclose(np.array(a), np.array(b), rtol=1e-12, atol=1e-12)
+    assert _compiled_vehicle_period(4, 2, 1, cfg, variant.pattern) is compiled
+    with pytest.raises(ValueError, match="outside the pattern"):
+        bad = type(nominal).of(nominal.A + 1.0, nominal.B, nominal.C, nominal.D)
+        bad.nonzeros(nominal.pattern)
+    assert ca.DM(nominal.nonzeros(nominal.pattern)).numel() == nominal.pattern.count
