@@ -279,7 +279,7 @@ class TuningPanel:
         (self.l_poles,) = a.plot([], [], "rx", ms=10, mew=2, label="poles at f")
         a.set_xlabel("Re s (1/s)")
         a.set_ylabel("Im s (rad/s)")
-        a.set_title("root locus of the elastic mode against f (Figs. 22-24)", fontsize=10)
+        a.set_title("root locus of the elastic mode against f", fontsize=10)
         a.legend(loc="lower left", fontsize=8)
         a.grid(alpha=0.3)
         b = self.ax_bode
@@ -288,7 +288,7 @@ class TuningPanel:
                                       label="closed")
         b.set_xlabel("frequency (Hz)")
         b.set_ylabel("|G| (dB)")
-        b.set_title("Bode of G(s) = w_d / T (Fig. 21)")
+        b.set_title("Bode of G(s) = w_d / T")
         b.legend(fontsize=8)
         b.grid(True, which="both", alpha=0.3)
         c = self.ax_step

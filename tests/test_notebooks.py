@@ -39,3 +39,12 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
               if o.get("output_type") == "error"]
     assert not errors
+
+
+def test_no_notebook_names_a_vehicle_file():
+    """The notebooks find the catalogue from the repository, and the vehicle comes from the
+    problem file they open: no path of the reference vehicle, none relative to the notebook."""
+    for path in NOTEBOOKS:
+        text = path.read_text()
+        assert "reference-vehicle" not in text, path.name
+        assert "../problems" not in text, path.name

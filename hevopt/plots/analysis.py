@@ -8,12 +8,14 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from ._bode import mark_peaks
+
 __all__ = ["bode_figure", "vehicle_modes_figure"]
 
 
 def bode_figure(result: Any, *, closed: bool) -> Figure:
-    """Open-loop Bode of G(s) (Fig. 20), or closed over open (Fig. 21), of an
-    :class:`hevopt.kinds.analysis_records.AnalysisResult`."""
+    """Open-loop Bode of G(s) (as the paper's Fig. 20), or closed over open (Fig. 21), of an
+    :class:`hevopt.kinds.analysis_records.AnalysisResult`, with the resonance peaks marked."""
     b = result.bode
     freq = np.asarray(b.freq_hz)
     fig = Figure(figsize=(7, 5.5), layout="constrained")
@@ -21,22 +23,22 @@ def bode_figure(result: Any, *, closed: bool) -> Figure:
     ax_m.semilogx(freq, 20 * np.log10(np.asarray(b.open_gain)), label="open loop", color="k")
     ax_p.semilogx(freq, b.open_phase_deg, color="k")
     tm = result.two_mass
-    ax_m.axvline(tm.peak_hz, color="0.6", lw=0.8, ls="--")
-    ax_m.annotate(f"{tm.peak_hz:.2f} Hz", (tm.peak_hz, 20 * np.log10(tm.peak_gain)),
-                  textcoords="offset points", xytext=(8, -14))
     title = "Bode diagram of G(s) = w_d / T (two-mass)"
+    closed_peak = None
     if closed and b.closed_gain is not None:
         ax_m.semilogx(freq, 20 * np.log10(np.asarray(b.closed_gain)), color="tab:red",
                       label=f"closed loop, f = {b.f:g} N m s/rad")
         ax_p.semilogx(freq, b.closed_phase_deg, color="tab:red")
         cl = result.closed_loop
-        title = f"Closed loop: attenuation {cl.attenuation_db:.1f} dB"
+        closed_peak = (cl.peak_hz, cl.peak_gain)
+        title = f"Closed loop, f = {b.f:g} N m s/rad: resonance attenuated {cl.attenuation_db:.1f} dB"
+    mark_peaks(ax_m, (tm.peak_hz, tm.peak_gain), closed_peak)
     ax_m.set_ylabel("|G| (dB re 1 (rad/s)/(N m))")
     ax_p.set_ylabel("phase (deg)")
     ax_p.set_xlabel("frequency (Hz)")
     ax_m.grid(True, which="both", alpha=0.3)
     ax_p.grid(True, which="both", alpha=0.3)
-    ax_m.legend(loc="upper right")
+    ax_m.legend(loc="best")
     ax_m.set_title(title)
     return fig
 

@@ -12,7 +12,6 @@ from .events import RPM_PER_RAD_S, _color, overlay_figure, time_label
 __all__ = ["limits_figure", "pareto_figure", "strategies_figure", "torques_figure"]
 
 
-
 def _xlabel(result: Any) -> str:
     return time_label(result.event)
 
@@ -94,31 +93,48 @@ def strategies_figure(result: Any) -> Any:
 
 
 def pareto_figure(result: Any) -> Any:
-    """Peak |a_x| of the replayed optimal torques against the cranking time, with MG1's peak
-    power on a second axis."""
+    """Peak |a_x| of the replayed optimal torques against the cranking time, and below it MG1's
+    and the battery's peak power.
+
+    Both axes start at zero, so a front that barely moves looks flat (an axis fitted to the
+    data would stretch a 0.1 % change over the whole height); the title gives the spread. The
+    legends sit beside the axes, clear of every point.
+    """
     from matplotlib.figure import Figure
 
     rows = [r for r in result.pareto if r.solved]
     bad = [r for r in result.pareto if not r.solved]
-    fig = Figure(figsize=(7, 4.5), layout="constrained")
-    ax = fig.subplots()
+    fig = Figure(figsize=(8, 5.5), layout="constrained")
+    ax, ax_p = fig.subplots(2, 1, sharex=True, height_ratios=[3, 2])
     T = np.array([r.crank_time_s for r in rows])
-    ax.plot(T, [r.peak_abs_accel for r in rows], "o-", color="tab:purple",
-            label="peak |a_x|, ocp replayed")
-    for r in bad:
-        ax.axvline(r.crank_time_s, color="tab:red", ls=":", lw=1.0)
-    ax.set_xlabel("cranking time (s)" if result.event == "start" else "run-down time (s)")
+    peak = np.array([r.peak_abs_accel for r in rows])
+    mg1 = np.array([r.mg1_peak_power_w / 1e3 for r in rows])
+    bat = np.array([r.battery_peak_power_w / 1e3 for r in rows])
+    ax.plot(T, peak, "o-", color="tab:purple", label="peak |a_x|,\nocp replayed")
+    ax_p.plot(T, mg1, "s--", color="tab:blue", label="MG1")
+    ax_p.plot(T, bat, "^--", color="0.4", label="battery")
+    for a in (ax, ax_p):
+        for r in bad:
+            a.axvline(r.crank_time_s, color="tab:red", ls=":", lw=1.0,
+                      label="no solution" if r is bad[0] and a is ax else None)
+        a.grid(True, alpha=0.3)
+        a.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     ax.set_ylabel("peak |a_x| (m/s^2)")
-    ax.grid(True, alpha=0.3)
-    ax2 = ax.twinx()
-    ax2.plot(T, [r.mg1_peak_power_w / 1e3 for r in rows], "s--", color="tab:blue",
-             label="MG1 peak power")
-    ax2.plot(T, [r.battery_peak_power_w / 1e3 for r in rows], "^--", color="0.4",
-             label="battery peak power")
-    ax2.set_ylabel("peak power (kW)")
-    h1, l1 = ax.get_legend_handles_labels()
-    h2, l2 = ax2.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, loc="best", fontsize=8)
-    ax.set_title("Pareto front: vibration against cranking time"
-                 + (" (red: no solution)" if bad else ""))
+    ax.set_ylim(0.0, _top(peak))
+    ax_p.set_ylabel("peak power (kW)")
+    ax_p.set_ylim(0.0, _top(np.concatenate([mg1, bat])))
+    what = "cranking" if result.event == "start" else "run-down"
+    ax_p.set_xlabel(f"{what} time (s)")
+    title = f"Pareto front: vibration against {what} time"
+    if peak.size:
+        lo, hi = float(peak.min()), float(peak.max())
+        title += (f"\npeak |a_x| {lo:.3g} to {hi:.3g} m/s^2"
+                  + (f" ({100 * (hi - lo) / hi:.2g} % apart)" if hi > 0 else ""))
+    ax.set_title(title, fontsize=10)
     return fig
+
+
+def _top(values: np.ndarray) -> float:
+    """An axis top 15 % above the largest value (1 if there is none)."""
+    m = float(np.max(values)) if values.size else 0.0
+    return 1.15 * m if m > 0 else 1.0

@@ -12,6 +12,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from ..requirements import overshoot_to_damping as _zeta
+from ._bode import mark_peaks
 
 __all__ = ["bode_figure", "lmi_poles_figure", "locus_figure", "root_locus_figure",
            "step_figure"]
@@ -69,11 +70,12 @@ def root_locus_figure(result: Any) -> Figure:
     for mp in _MP_CONTOURS:
         _sector_line(ax1, _zeta(mp), lim * 1.5, color="tab:blue", lw=0.6, ls=":")
         th = math.acos(_zeta(mp))
-        ax1.annotate(f"Mp {mp:g}", (-0.9 * lim * math.cos(th), 0.9 * lim * math.sin(th)),
-                     color="tab:blue", fontsize=7)
+        # on the lower half: the legend takes the upper left
+        ax1.annotate(f"Mp {mp:g}", (-0.9 * lim * math.cos(th), -0.9 * lim * math.sin(th)),
+                     color="tab:blue", fontsize=7, va="top")
     _sector_line(ax1, req.zeta_min, lim * 1.5, color="tab:blue", lw=2.0,
                  label=f"requirement zeta >= {req.zeta_min:.3f} (Mp <= {req.max_overshoot:g})")
-    ax1.set_title("Fig. 22/23: root locus and overshoot contours")
+    ax1.set_title("Root locus of f and overshoot contours")
     _draw_locus(ax2, loc)
     for ts in _TS_CONTOURS:
         ax2.axvline(-4.0 / ts, color="tab:purple", lw=0.6, ls=":")
@@ -88,7 +90,7 @@ def root_locus_figure(result: Any) -> Figure:
         for ax in (ax1, ax2):
             ax.plot(req.radius_max * np.cos(th), req.radius_max * np.sin(th), color="tab:orange",
                     lw=1.5, label=f"|s| <= {req.radius_max:.4g} rad/s")
-    ax2.set_title("Fig. 22/24: root locus and settling-time contours")
+    ax2.set_title("Root locus of f and settling-time contours")
     for ax in (ax1, ax2):
         ax.set_xlim(-lim, 0.05 * lim)
         ax.set_ylim(-lim, lim)
@@ -97,7 +99,8 @@ def root_locus_figure(result: Any) -> Figure:
 
 
 def bode_figure(result: Any) -> Figure:
-    """Open- and closed-loop Bode of G(s) = w_d / T (Fig. 21)."""
+    """Open- and closed-loop Bode of G(s) = w_d / T (as the paper's Fig. 21), the resonance
+    peaks marked; beside it the sampled loop with its margins, where the result has one."""
     b = result.plot["bode"]
     freq = np.asarray(b["freq_hz"])
     loop = result.plot.get("loop")
@@ -113,15 +116,14 @@ def bode_figure(result: Any) -> Figure:
     ax_m.semilogx(freq, 20 * np.log10(b["closed_gain"]), color="tab:red", label=lab)
     ax_p.semilogx(freq, b["closed_phase_deg"], color="tab:red")
     ol, cl = result.open_loop, result.closed_loop
-    if ol.peak_hz is not None:
-        ax_m.axvline(ol.peak_hz, color="0.6", lw=0.8, ls="--")
+    mark_peaks(ax_m, (ol.peak_hz, ol.peak_gain), (cl.peak_hz, cl.peak_gain))
     ax_m.set_ylabel("|G| (dB re 1 (rad/s)/(N m))")
     ax_p.set_ylabel("phase (deg)")
     ax_p.set_xlabel("frequency (Hz)")
     for ax in (ax_m, ax_p):
         ax.grid(True, which="both", alpha=0.3)
-    ax_m.legend(loc="upper right")
-    ax_m.set_title(f"Fig. 21: closed loop, resonance attenuation {cl.attenuation_db:.1f} dB")
+    ax_m.legend(loc="best")
+    ax_m.set_title(f"Closed loop: resonance attenuated {cl.attenuation_db:.1f} dB")
     return fig
 
 
@@ -163,7 +165,7 @@ def _loop_bode(ax_m: Any, ax_p: Any, loop: dict[str, Any]) -> None:
     ax_p.set_xlabel("frequency (Hz), up to Nyquist")
     for ax in (ax_m, ax_p):
         ax.grid(True, which="both", alpha=0.3)
-    ax_m.legend(loc="lower left", fontsize=8)
+    ax_m.legend(loc="upper left", fontsize=8)  # below 0 dB are the margins' labels
 
 
 def step_figure(result: Any) -> Figure:
@@ -262,8 +264,9 @@ def lmi_poles_figure(result: Any) -> Figure:
     ax.axhline(0, color="0.7", lw=0.6)
     ax.set_xlabel("Re s (1/s)")
     ax.set_ylabel("Im s (rad/s)")
+    n = len(result.plot["lmi_poles"])
     ax.set_title(f"LMI regional pole placement on the {result.plot['model']} model "
-                 f"({len(result.plot['lmi_poles'])} vertices)", fontsize=10)
+                 f"({n} {'vertex' if n == 1 else 'vertices'})", fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(loc="lower left", fontsize=7)
     return fig
