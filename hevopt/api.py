@@ -28,6 +28,7 @@ RESULT_TYPES: dict[str, tuple[str, str]] = {
     "compare": ("hevopt.kinds.event", "EventResult"),
     "torque-ocp": ("hevopt.kinds.ocp", "OCPResult"),
     "study": ("hevopt.kinds.study", "StudyResult"),
+    "observer-design": ("hevopt.kinds.observer", "ObserverDesignResult"),
 }
 """The result class of each kind: ``kind -> (module, class name)``."""
 

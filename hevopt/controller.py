@@ -101,7 +101,7 @@ CONTROLLER_LOG = (
 
 
 @lru_cache(maxsize=8)
-def event_controller(cylinders: int = 4) -> ca.Function:
+def event_controller(cylinders: int = 4, extra_inputs: bool = False) -> ca.Function:
     """One sample of the event controller.
 
     ``(y[18], u_prev[2], integ, sched[6], cp) -> (u_cmd[2], integ_next, log[13])`` with ``y``
@@ -109,8 +109,15 @@ def event_controller(cylinders: int = 4) -> ca.Function:
     speed, carrier, differential and body speeds, motor speeds), ``u_prev`` the command in force,
     ``integ`` the speed loop's integral (rad), ``sched`` as :data:`SCHEDULE`, ``cp`` as
     :data:`CTRL_PARAMS`; ``log`` as :data:`CONTROLLER_LOG`.
+
+    ``extra_inputs``: two more inputs for the observer-based strategies
+    (:mod:`hevopt.observed`), ``dT_add`` (N m), a correction of the engine model's ripple
+    added before the compensation (the learnt ripple), and ``T_add[2]`` (N m), motor torques
+    added to the command before its limits (a state feedback on estimates).
     """
     y = ca.SX.sym("y", len(PLANT_OUTPUTS))
+    dT_add = ca.SX.sym("dT_add")
+    T_add = ca.SX.sym("T_add", 2)
     u_prev = ca.SX.sym("u_prev", 2)
     integ = ca.SX.sym("integ")
     s = ca.SX.sym("sched", len(SCHEDULE))
@@ -124,6 +131,8 @@ def event_controller(cylinders: int = 4) -> ca.Function:
     w_e = Y["w_e"]
     theta_m = Y["theta_e"] + C["crank_error_rad"] + C["lead_s"] * w_e
     _, T_s, dT = engine_torque(cylinders)(theta_m, w_e, pe, S["fired"])[:3]
+    if extra_inputs:
+        dT = dT + dT_add
     err = S["w_ref"] - Y["w_pc"]
     integ_next = integ + C["Ts"] * err
     gs = [C[n] for n in ("i01", "i02", "J_S1", "J_S2", "J_R", "J_PC")]
@@ -145,6 +154,9 @@ def event_controller(cylinders: int = 4) -> ca.Function:
     s1, s2 = ring_torque_split()(i01, i02)
     fb1, fb2 = s1 * T_r, s2 * T_r
     raw = ca.vertcat(base1 + comp1 + fb1, base2 + comp2 + fb2)
+    if extra_inputs:
+        raw = raw + T_add
+        fb1, fb2 = fb1 + T_add[0], fb2 + T_add[1]
     dmax = ca.vertcat(C["dT1_max"], C["dT2_max"])
     rl = u_prev + ca.fmin(ca.fmax(raw - u_prev, -dmax), dmax)
     w_m = ca.vertcat(Y["w_mg1"], Y["w_mg2"])
@@ -163,6 +175,11 @@ def event_controller(cylinders: int = 4) -> ca.Function:
     u = k_bat * u_env
     log = ca.vertcat(base1, base2, comp1, comp2, fb1, fb2, u[0], u[1], limited[0], limited[1],
                      dT, T_s, k_bat < 1.0)
+    if extra_inputs:
+        return ca.Function("event_controller_x", [y, u_prev, integ, s, cp, dT_add, T_add],
+                           [u, integ_next, log],
+                           ["y", "u_prev", "integ", "sched", "cp", "dT_add", "T_add"],
+                           ["u_cmd", "integ_next", "log"])
     return ca.Function("event_controller", [y, u_prev, integ, s, cp], [u, integ_next, log],
                        ["y", "u_prev", "integ", "sched", "cp"], ["u_cmd", "integ_next", "log"])
 

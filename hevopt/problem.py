@@ -45,12 +45,16 @@ KINDS: dict[str, str] = {
     "compare": "hevopt.kinds.event",
     "torque-ocp": "hevopt.kinds.ocp",
     "study": "hevopt.kinds.study",
+    "observer-design": "hevopt.kinds.observer",
 }
 """kind -> module implementing ``parse``, ``solve``, ``write_outputs``, ``summary``."""
 
 KIND_STRATEGIES: dict[str, str] = {
     "ocp": "torque-ocp",
     "ocp_feedback": "torque-ocp",
+    "compensation_observer": "observer-design",
+    "compensation_observer_feedback": "observer-design",
+    "lmi_feedback": "observer-design",
 }
 """Event strategies a kind provides: strategy name -> the kind (:data:`KINDS`) whose module has
 them in ``EVENT_STRATEGIES`` (:func:`hevopt.strategies.strategy_kind` imports it when a

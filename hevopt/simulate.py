@@ -53,6 +53,7 @@ from .models.engine import ENGINE_PARAMS, engine_param_vector, engine_torque
 from .models.gearset import gearset_inverse_dynamics
 from .numerics import cubic_ramp, cubic_ramp_slope, rk4_step
 from .params import VehicleParams
+from .period import _period_function
 from .plant import (
     DRIVELINE,
     PLANT_OUTPUTS,
@@ -63,6 +64,7 @@ from .plant import (
     plant_param_vector,
     vehicle_initial_state,
 )
+from .sensors import IDEAL, SensorSet
 from .strategies import Strategy
 
 __all__ = [
@@ -233,6 +235,12 @@ class PlantPerturbation:
         the same loss factor), e.g. 1.2 for rubber stiffened by cold.
     mount_loss_scale
         Vehicle plant: factor on the mounts' loss factor (their damping alone).
+    damper_damping_scale
+        Factor on the torsional damper's damping ``c_Dp`` (the number the compensation's
+        success hinges on, and the least certain of the chain's).
+    engine_changes, resolver_offset_rad, dropped_edge, accel_bias_m_s2
+        The plant's engine against the controller's model and the sensors' faults
+        (:mod:`hevopt.perturb`).
     """
 
     label: str = "nominal"
@@ -242,15 +250,31 @@ class PlantPerturbation:
     mass_scale: float = 1.0
     mount_stiffness_scale: float = 1.0
     mount_loss_scale: float = 1.0
+    damper_damping_scale: float = 1.0
+    engine_changes: tuple[tuple[str, float], ...] = ()
+    resolver_offset_rad: float = 0.0
+    dropped_edge: int | None = None
+    accel_bias_m_s2: float = 0.0
+
+    def sensors(self, s: SensorSet) -> SensorSet:
+        """The sensors of this plant: ``s`` with this perturbation's faults."""
+        from .perturb import faulty_sensors
+
+        return faulty_sensors(self, s)
 
     def plant_vehicle(self, v: VehicleParams) -> VehicleParams:
         """The plant's vehicle: ``v`` with this perturbation's stiffness and mass (on a
         vehicle with the vehicle plant's tables, the added or removed mass is the body's:
-        payload, ``(mass_scale - 1) mass_kg``)."""
-        if self.k_b_scale == 1.0 and self.mass_scale == 1.0:
+        payload, ``(mass_scale - 1) mass_kg``) and its engine."""
+        if self.engine_changes:
+            from .perturb import engine_variant
+
+            v = replace(v, engine=engine_variant(v.engine, dict(self.engine_changes)))
+        if self.k_b_scale == 1.0 and self.mass_scale == 1.0 and self.damper_damping_scale == 1.0:
             return v
         out = v.with_changes(k_Ds=v.compliance.k_Ds * self.k_b_scale,
                              k_Ti=v.compliance.k_Ti * self.k_b_scale,
+                             c_Dp=v.compliance.c_Dp * self.damper_damping_scale,
                              mass_kg=v.inertia.mass_kg * self.mass_scale)
         if v.plant is not None and self.mass_scale != 1.0:
             body = replace(v.plant.body, mass_kg=v.plant.body.mass_kg
@@ -267,6 +291,13 @@ class PlantPerturbation:
         if self.mount_stiffness_scale != 1.0 or self.mount_loss_scale != 1.0:
             out.update(mount_stiffness_scale=self.mount_stiffness_scale,
                        mount_loss_scale=self.mount_loss_scale)
+        if self.damper_damping_scale != 1.0:
+            out["damper_damping_scale"] = self.damper_damping_scale
+        if self.engine_changes or self.resolver_offset_rad or self.dropped_edge is not None \
+                or self.accel_bias_m_s2:
+            from .perturb import fault_dict
+
+            out.update(fault_dict(self))
         return out
 
 
@@ -292,33 +323,6 @@ def speed_profile(s: np.ndarray, profile: str) -> tuple[np.ndarray, np.ndarray]:
 NZ = len(PLANT_STATES) + 3
 """Simulator state on the driveline plant: plant states, the command in force (2), the speed
 loop's integral (on another plant: its states and the same three)."""
-
-
-@lru_cache(maxsize=32)
-def _period_function(cylinders: int, substeps: int, delay: int,
-                     plant_config: PlantConfig = DRIVELINE,
-                     model: VehicleLinearModel | None = None) -> ca.Function:
-    plant = plant_config.function(cylinders, model)
-    ctrl = event_controller(cylinders)
-    nx = len(plant_config.states())
-    z = ca.SX.sym("z", nx + 3)
-    s = ca.SX.sym("sched", len(SCHEDULE))
-    w = ca.SX.sym("w", 2)
-    p = ca.SX.sym("p", len(plant_config.params()))
-    cp = ca.SX.sym("cp", len(CTRL_PARAMS))
-    Ts = cp[CTRL_PARAMS.index("Ts")]
-    x, u_app, integ = z[:nx], z[nx:nx + 2], z[nx + 2]
-    y = plant(x, u_app, w, p)[1]
-    # the controller reads the driveline plant's outputs, which every plant has first
-    u_new, integ_next, clog = ctrl(y[:len(PLANT_OUTPUTS)], u_app, integ, s, cp)
-    u_used = u_app if delay == 1 else u_new
-    h = Ts / substeps
-    x_next = rk4_step(plant, x, [u_used, w, p], h, substeps)
-    z_next = ca.vertcat(x_next, u_new, integ_next)
-    ny = len(PLANT_OUTPUTS)
-    log = ca.vertcat(y[:ny], u_used, clog, y[ny:])  # LOG_NAMES first on every plant
-    return ca.Function("event_period", [z, s, w, p, cp], [z_next, log],
-                       ["z", "sched", "w", "p", "cp"], ["z_next", "log"])
 
 
 @lru_cache(maxsize=32)
@@ -382,6 +386,8 @@ class EventSetup:
         or the vehicle plant (whose states and parameters each run derives from ``x0``'s
         steady torques and the run's vehicle). The controller and the torque OCP are designed
         on the driveline plant either way.
+    sensors
+        What the controller measures (:mod:`hevopt.sensors`); ideal: the plant's outputs.
     """
 
     spec: EventSpec
@@ -396,12 +402,15 @@ class EventSetup:
     x0: np.ndarray
     p: np.ndarray
     plant_config: PlantConfig = DRIVELINE
+    sensors: SensorSet = IDEAL
 
     def to_dict(self) -> dict[str, Any]:
         out = {"spec": self.spec, "T_road_nm": self.T_road_nm, "T_L_nm": self.T_L_nm,
                "samples": int(self.t_s.size)}
         if self.plant_config.is_vehicle:
             out["plant"] = {"kind": "vehicle", "fixed": list(self.plant_config.fixed)}
+        if not self.sensors.ideal:
+            out["sensors"] = self.sensors.to_dict()
         return out
 
 
@@ -476,9 +485,13 @@ def initial_state(spec: EventSpec, v_ctrl: VehicleParams, v_plant: VehicleParams
 
 
 def event_setup(spec: EventSpec, vehicle: VehicleParams,
-                plant_config: PlantConfig = DRIVELINE) -> EventSetup:
+                plant_config: PlantConfig = DRIVELINE, sensors: SensorSet = IDEAL
+                ) -> EventSetup:
     """Plan an event on the nominal vehicle (see :class:`EventSetup`), to be simulated on the
-    plant ``plant_config`` names."""
+    plant ``plant_config`` names with the controller on ``sensors``."""
+    if plant_config.is_vehicle and not sensors.ideal:
+        raise ValueError("sensor models run on the driveline plant only (the vehicle plant has "
+                         "no wheel-speed state of its own yet)")
     t, w_ref, alpha, fired = _schedule(spec, vehicle)
     T_road = road_load_nm(spec, vehicle)
     T_L = T_road / vehicle.gear_set.eta
@@ -496,7 +509,7 @@ def event_setup(spec: EventSpec, vehicle: VehicleParams,
     x0 = initial_state(spec, vehicle, vehicle, p, T_road, float(fired[0]), w0)
     return EventSetup(spec=spec, vehicle=vehicle, t_s=t, w_ref_rad_s=w_ref,
                       alpha_ref_rad_s2=alpha, fired=fired, T_road_nm=T_road, T_L_nm=T_L,
-                      T_ref_nm=T_ref, x0=x0, p=p, plant_config=plant_config)
+                      T_ref_nm=T_ref, x0=x0, p=p, plant_config=plant_config, sensors=sensors)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -593,9 +606,24 @@ def simulate_arrays(setup: EventSetup, strategy: Strategy,
                     perturbation: PlantPerturbation = NOMINAL
                     ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """Run the compiled simulator; returns the log ``(n_log, n)``, final states, statistics."""
+    log, z, stats, _ = _simulate(setup, strategy, perturbation)
+    return log, z, stats
+
+
+def _simulate(setup: EventSetup, strategy: Strategy, perturbation: PlantPerturbation
+              ) -> tuple[np.ndarray, np.ndarray, dict[str, Any], dict[str, np.ndarray]]:
+    """:func:`simulate_arrays` and the signals an observed run adds
+    (:data:`hevopt.observed.OBSERVED_SIGNALS`; none on ideal measurements without an
+    observer, which run as before)."""
     spec, v = setup.spec, setup.vehicle
     n = setup.t_s.size
     args, model = _sim_inputs(setup, strategy, perturbation)
+    if not setup.sensors.ideal or strategy.observer is not None:
+        from .observed import observed_arrays
+
+        log, z, extra, wall = observed_arrays(setup, strategy, perturbation,
+                                              perturbation.sensors(setup.sensors), args)
+        return log, z, _stats(setup, wall), extra
     sim = event_simulator(n, v.engine.cylinders, spec.substeps, spec.delay_periods,
                           setup.plant_config, model)
     t0 = time.perf_counter()
@@ -606,7 +634,7 @@ def simulate_arrays(setup: EventSetup, strategy: Strategy,
     if not np.all(np.isfinite(log)):
         raise NoSolutionError(f"the {spec.event} simulation under '{strategy.name}' "
                               f"({perturbation.label}) diverged")
-    return log, z, _stats(setup, wall)
+    return log, z, _stats(setup, wall), {}
 
 
 def _event_run(setup: EventSetup, strategy: Strategy, perturbation: PlantPerturbation,
@@ -641,10 +669,13 @@ def run_event(setup: EventSetup, strategy: Strategy,
     NoSolutionError
         When the simulation diverges (non-finite values).
     """
-    log, _, stats = simulate_arrays(setup, strategy, perturbation)
-    return _event_run(setup, strategy, perturbation, log, stats)
+    log, _, stats, extra = _simulate(setup, strategy, perturbation)
+    run = _event_run(setup, strategy, perturbation, log, stats)
+    run.signals.update(extra)  # type: ignore[attr-defined]  # the dict _event_run built
+    return run
 
 
 def with_spec(setup: EventSetup, **changes: Any) -> EventSetup:
     """Re-plan an event with some of its spec changed (e.g. ``ramp_time_s=0.5``)."""
-    return event_setup(replace(setup.spec, **changes), setup.vehicle, setup.plant_config)
+    return event_setup(replace(setup.spec, **changes), setup.vehicle, setup.plant_config,
+                       setup.sensors)

@@ -102,7 +102,11 @@ class FeedforwardTable:
 
 @dataclass(frozen=True)
 class Strategy:
-    """What the event controller does beside the steady references (see the module)."""
+    """What the event controller does beside the steady references (see the module).
+
+    ``observer``: an :class:`hevopt.estimation.observer.Observer` (the controller then reads
+    its estimates, not the measurements; :mod:`hevopt.observed`), or ``None``.
+    """
 
     name: str
     compensation: bool = False
@@ -110,12 +114,16 @@ class Strategy:
     feedforward: FeedforwardTable | None = None
     speed_loop: bool = True
     description: str = ""
+    observer: Any = None
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "compensation": self.compensation,
-                "feedback_gain": self.feedback_gain,
-                "feedforward": None if self.feedforward is None else self.feedforward.to_dict(),
-                "speed_loop": self.speed_loop, "description": self.description}
+        out = {"name": self.name, "compensation": self.compensation,
+               "feedback_gain": self.feedback_gain,
+               "feedforward": None if self.feedforward is None else self.feedforward.to_dict(),
+               "speed_loop": self.speed_loop, "description": self.description}
+        if self.observer is not None:
+            out["observer"] = self.observer.to_dict()
+        return out
 
 
 @dataclass(frozen=True)

@@ -136,11 +136,11 @@ def _electrical(T, w, eff):
 
 
 def test_battery_limit_holds_on_the_command(start):
-    """8 kW against the compensation's 15.8 kW peak: the command's electrical power at the
+    """4 kW against the compensation's 7.1 kW peak: the command's electrical power at the
     measured speeds never exceeds it; the battery's peak (actual torques, after the motors'
     lag) only by the lag; the binding share is reported; the engine still starts."""
     v = start.vehicle
-    limit = 8000.0
+    limit = 4000.0
     s8 = replace(start, vehicle=replace(v, battery=replace(v.battery, power_limit_w=limit)))
     run = run_event(s8, Strategy("compensation", compensation=True))
     free = run_event(start, Strategy("compensation", compensation=True))

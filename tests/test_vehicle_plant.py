@@ -264,8 +264,8 @@ def test_compiled_vehicle_period_matches_the_virtual_machine_and_serves_every_va
     numbers as an input: the same numbers as the virtual machine's period with the model as
     constants, and a variant (stiffer mounts, more loss) re-uses the library."""
     from hevopt.controller import CTRL_PARAMS, SCHEDULE
-    from hevopt.plant import PlantConfig
     from hevopt.period import _bind_model, _compiled_vehicle_period, _period_expr
+    from hevopt.plant import PlantConfig
 
     cfg = PlantConfig("vehicle")
     nominal = cfg.linear_model(vehicle)

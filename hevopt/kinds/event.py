@@ -76,13 +76,25 @@ import numpy as np
 from ..config import Table
 from ..errors import NoSolutionError
 from ..metrics import METRIC_UNITS, EventMetrics, Target, ocp_targets, wd_filter
+from ..perturb import parse_sensor_perturbations
 from ..plant import DRIVELINE, PlantConfig
 from ..problem import Problem, ProblemContext
-from ..records import ProblemRecord, Record, Status, attachment
+from ..records import ProblemRecord, Record, Status, attachment, omit_none
 from ..results import atomic_write
+from ..sensors import IDEAL, SensorSet
 from ..simulate import EVENTS, PROFILES, EventRun, EventSpec, PlantPerturbation
 from ..strategies import known_strategies, strategy_kind
 from ..vehicle_analysis import parse_plant
+from .event_observer import (
+    LmiCheck,
+    ObserverTarget,
+    Realism,
+    lmi_check,
+    observer_targets,
+    parse_event_sensors,
+    realism_runs,
+    summary_lines,
+)
 from .event_records import (
     ComparisonRow,
     GoalRecord,
@@ -125,6 +137,8 @@ class EventProblemSpec:
         Plants of the robustness study (empty for none).
     paper
         The paper's peak |a_x| (m/s^2) by event and strategy, and its source.
+    sensors
+        What the controller measures (:mod:`hevopt.kinds.event_observer`; ideal by default).
     """
 
     events: Mapping[str, EventSpec]
@@ -133,6 +147,7 @@ class EventProblemSpec:
     perturbations: tuple[PlantPerturbation, ...]
     paper: Mapping[str, Any]
     plant: PlantConfig = DRIVELINE
+    sensors: SensorSet = IDEAL
 
     def to_dict(self) -> dict[str, Any]:
         out = {"events": dict(self.events), "strategies": list(self.strategies),
@@ -140,6 +155,8 @@ class EventProblemSpec:
                "paper": dict(self.paper)}
         if self.plant.is_vehicle:
             out["plant"] = {"kind": self.plant.kind, "fixed": list(self.plant.fixed)}
+        if not self.sensors.ideal:
+            out["sensors"] = self.sensors.to_dict()
         return out
 
 
@@ -190,6 +207,8 @@ def _perturbations(t: Table | None, *, vehicle: bool = False, body_share: float 
                       "vehicle plant (the removed mass comes off the body)")
     for x in masses:
         out.append(PlantPerturbation(f"mass{pct(x)}", mass_scale=x))
+    for x in t.numbers("damper_damping_scale", (), positive=True):
+        out.append(PlantPerturbation(f"c_Dp{pct(x)}", damper_damping_scale=x))
     for key, label, field in (("mount_stiffness_scale", "mounts", "mount_stiffness_scale"),
                               ("mount_loss_scale", "mount_loss", "mount_loss_scale")):
         values = t.numbers(key, (), positive=True)
@@ -197,6 +216,7 @@ def _perturbations(t: Table | None, *, vehicle: bool = False, body_share: float 
             raise t.error(key, list(values), 'mount perturbations need plant = "vehicle"')
         for x in values:
             out.append(PlantPerturbation(f"{label}{pct(x)}", **{field: x}))
+    out += parse_sensor_perturbations(t, PlantPerturbation)  # the engine's mismatch, faults
     t.done()
     return tuple(out)
 
@@ -295,9 +315,10 @@ def parse(t: Table, ctx: ProblemContext) -> EventProblemSpec:
     share = (v.plant.body.mass_kg / v.inertia.mass_kg) if v.plant is not None else 0.0
     perturbations = _perturbations(rob, vehicle=plant == "vehicle", body_share=share)
     paper = _paper(t.table("paper", None))
+    sensors = parse_event_sensors(t, plant == "vehicle")
     return EventProblemSpec(events=specs, strategies=tuple(names), strategy_options=options,
                             perturbations=perturbations, paper=paper,
-                            plant=PlantConfig(plant, tuple(fixed)))
+                            plant=PlantConfig(plant, tuple(fixed)), sensors=sensors)
 
 
 @dataclass(frozen=True)
@@ -344,16 +365,21 @@ class EventResult(Record):
     runs: Mapping[str, Mapping[str, RunRecord]]
     timeseries: TimeseriesRef
     stats: Mapping[str, Any]
+    targets_observer: Mapping[str, Mapping[str, ObserverTarget]] | None = omit_none()
+    realism: Mapping[str, Mapping[str, Realism]] | None = omit_none()
+    lmi_check: Mapping[str, LmiCheck] | None = omit_none()
     source: Problem | None = attachment()
 
     @classmethod
     def build(cls, problem: Problem, runs: Mapping[str, Mapping[str, EventRun]],
               robustness: Mapping[str, Mapping[str, Mapping[str, EventMetrics]]],
               failures: Mapping[str, Mapping[str, Mapping[str, str]]],
-              stats: Mapping[str, Any]) -> EventResult:
+              stats: Mapping[str, Any], **observer: Any) -> EventResult:
         """The result of nominal ``runs``, the ``robustness`` metrics and the runs that missed
-        their goal (``failures``: reason by event, strategy and plant label)."""
+        their goal (``failures``: reason by event, strategy and plant label); ``observer``:
+        ``realism`` and ``lmi_check`` (:mod:`hevopt.kinds.event_observer`), when run."""
         paper = PaperRecord.of(problem.spec.paper)
+        t_obs = {ev: observer_targets(by, failures.get(ev, {})) for ev, by in robustness.items()}
 
         def failure(ev: str, name: str, label: str) -> str | None:
             return failures.get(ev, {}).get(name, {}).get(label)
@@ -378,7 +404,9 @@ class EventResult(Record):
             timeseries=TimeseriesRef(file="timeseries.npz",
                                      key="<event>.<strategy>.<signal>; time in <event>.t_s",
                                      signals=tuple(TIMESERIES_SIGNALS)),
-            stats=dict(stats), source=problem)
+            stats=dict(stats), targets_observer={ev: t for ev, t in t_obs.items() if t} or None,
+            realism=observer.get("realism"), lmi_check=observer.get("lmi_check"),
+            source=problem)
 
     @property
     def failures(self) -> dict[str, dict[str, dict[str, str]]]:
@@ -440,7 +468,8 @@ def solve(problem: Problem, *, progress: bool = False) -> EventResult:
     sims = 0
     sim_wall = 0.0
     sim_time = 0.0
-    setups = {ev: event_setup(es, problem.vehicle, spec.plant) for ev, es in spec.events.items()}
+    setups = {ev: event_setup(es, problem.vehicle, spec.plant, spec.sensors)
+              for ev, es in spec.events.items()}
     kinds = {name: strategy_kind(name, problem.file) for name in spec.strategies}
     options = resolve_tunings(spec.strategy_options)  # f of each tuning, as a number
     # what the strategies need solved beforehand (the torque OCPs of every event, side by side)
@@ -489,7 +518,18 @@ def solve(problem: Problem, *, progress: bool = False) -> EventResult:
     for p in prepared:
         if p:
             stats.setdefault("prepare", {}).update(p)
-    return EventResult.build(problem, runs, robustness, failures, stats)
+    observer: dict[str, Any] = {}
+    if not spec.sensors.ideal:
+        if progress:
+            print("  the cost of realism: every strategy with ideal measurements", flush=True)
+        peaks = {ev: {n: r.metrics.peak_abs_accel for n, r in by.items()}
+                 for ev, by in runs.items()}
+        observer["realism"] = realism_runs(setups, kinds, options, peaks)
+    if "lmi_feedback" in spec.strategies:
+        observer["lmi_check"] = lmi_check(
+            setups, options["lmi_feedback"],
+            {ev: by["lmi_feedback"].metrics.peak_abs_accel for ev, by in runs.items()})
+    return EventResult.build(problem, runs, robustness, failures, stats, **observer)
 
 
 TIMESERIES_SIGNALS: Mapping[str, str] = {
@@ -559,30 +599,15 @@ def _fmt(x: float | None, spec: str) -> str:
 
 def summary(result: EventResult) -> str:
     """The metrics table (and the robustness table for a comparison)."""
+    from .event_table import metrics_table
+
     st = result.stats
     lines = [f"{result.problem.name}: {result.problem.kind}, {result.status} "
              f"({st['simulations']} simulations in {st['wall_time_s']:.1f} s, "
              f"{st['real_time_factor']:.0f}x real time"
              + (f"; {result.failed_runs} failed their goal" if result.failed_runs else "")
              + ")"]
-    head = (f"  {'event':5s} {'strategy':22s} {'peak|a_x|':>9s} {'paper':>5s} {'p2p':>5s} "
-            f"{'rms':>5s} {'VDV':>5s} {'jerk':>5s} {'time':>5s} {'T_shaft':>7s} "
-            f"{'P_MG1':>5s} {'P_MG2':>5s} {'E_MG1':>6s} {'E_MG2':>6s}")
-    units = (f"  {'':5s} {'':22s} {'m/s^2':>9s} {'m/s^2':>5s} {'m/s^2':>5s} {'m/s^2':>5s} "
-             f"{'m/s^1.75':>5s} {'m/s^3':>5s} {'s':>5s} {'N m':>7s} {'kW':>5s} {'kW':>5s} "
-             f"{'kJ':>6s} {'kJ':>6s}")
-    lines += [head, units]
-    for ev, by in result.runs.items():
-        paper = result.paper.of_event(ev)
-        for name, run in by.items():
-            m = result.events[ev][name]
-            lines.append(
-                f"  {ev:5s} {name:22s} {m.peak_abs_accel:9.3f} {_fmt(paper.get(name), '5.2f')} "
-                f"{m.p2p_accel:5.2f} {m.rms_accel:5.3f} {m.vdv:5.3f} {m.peak_jerk:5.1f} "
-                f"{_fmt(m.duration_s, '5.2f')} {m.peak_shaft_torque:7.0f} "
-                f"{m.mg1_peak_power_w / 1e3:5.1f} {m.mg2_peak_power_w / 1e3:5.1f} "
-                f"{m.mg1_energy_j / 1e3:6.2f} {m.mg2_energy_j / 1e3:6.2f}"
-                + ("  FAILED" if run.failed else ""))
+    lines += metrics_table(result)
     lines += _path_lines(result)
     labels: list[str] = []
     for by in result.robustness.values():
@@ -614,6 +639,7 @@ def summary(result: EventResult) -> str:
         missed = [lb for lb, v in tg.items() if not v.met]
         lines.append(f"  {ev}: ocp_feedback targets met on: {', '.join(met) or 'none'}"
                      + (f"; missed on: {', '.join(missed)}" if missed else ""))
+    lines += summary_lines(result)
     return "\n".join(lines)
 
 
