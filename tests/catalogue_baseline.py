@@ -194,7 +194,11 @@ def load(stem: str) -> dict[str, Any] | None:
 def main(folders: list[str]) -> int:
     DATA.mkdir(parents=True, exist_ok=True)
     for folder in map(Path, folders):
-        doc = strip(json.loads((folder / "result.json").read_text()))
+        raw = json.loads((folder / "result.json").read_text())
+        doc = strip(raw)
+        # the digest is left out of comparisons, not out of the record: a result needs it
+        if "vehicle_digest" in raw.get("problem", {}):
+            doc["problem"]["vehicle_digest"] = raw["problem"]["vehicle_digest"]
         stem = Path(doc["problem"]["file"]).stem
         (DATA / f"{stem}.json").write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
         print(f"recorded {stem}")
