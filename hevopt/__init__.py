@@ -62,6 +62,7 @@ _EXPORTS: dict[str, str] = {
     # gains and other runtimes
     "load_gains": "hevopt.gains",
     "GainController": "hevopt.runtime",
+    "EstimatedController": "hevopt.runtime",
     "export_c": "hevopt.codegen",
 }
 
@@ -100,6 +101,7 @@ if TYPE_CHECKING:  # the same names as _EXPORTS, for mypy and pyright (``X as X`
     from .problem import problem_from_dict as problem_from_dict
     from .records import Status as Status
     from .rootlocus import parameter_locus as parameter_locus
+    from .runtime import EstimatedController as EstimatedController
     from .runtime import GainController as GainController
     from .simulate import EventRun as EventRun
     from .simulate import EventSetup as EventSetup

@@ -2,7 +2,9 @@
 
 A small template writes ``<prefix>.h`` and ``<prefix>.c``: the discrete-time controller of the
 file (``discrete.state_space``), its mapping to motor torques (``actuation.to_motors``), the
-ripple-compensation split and a saturation helper. The coefficients are written with 17
+ripple-compensation split and a saturation helper. For a 2.0 file the estimator runs first in
+the same ``<prefix>_step``, which then takes the measurements and the known inputs
+(:class:`hevopt.runtime.EstimatedController` is its reference). The coefficients are written with 17
 significant digits (exact doubles) inside the functions; the only state is the caller's struct:
 no allocation, no globals, no libm. The arithmetic is the same as :class:`hevopt.runtime.GainController`
 (sums in index order).
@@ -23,7 +25,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from .errors import ProblemError
-from .gains import Gains, load_gains
+from .gains import Estimator, Gains, Signal, load_gains
 
 __all__ = ["API_FUNCTIONS", "MAX_PREFIX_LENGTH", "c_comment_text", "check_prefix", "export_c",
            "render_c"]
@@ -51,7 +53,7 @@ _C_KEYWORDS = frozenset("""
 # a generated name could hit: functions/types <prefix>_..., macros <PREFIX>_...
 _RESERVED_FUNCTION = re.compile(r"(is|to|str|mem|wcs)[a-z]|(atomic|memory_order|cnd|mtx|thrd|tss)_")
 _RESERVED_MACRO = re.compile(r"E[0-9A-Z]|(LC|SIG|FE|ATOMIC|TIME)_[A-Z]|SIG[A-Z]|(PRI|SCN)[a-zX]")
-_MACROS = ("H", "NX", "NY", "NU", "NM", "SAMPLE_TIME_S")
+_MACROS = ("H", "NX", "NY", "NU", "NM", "NE", "NV", "NC", "SAMPLE_TIME_S")
 
 
 def check_prefix(prefix: str) -> str:
@@ -143,6 +145,8 @@ def render_c(gains: Gains, prefix: str = "hevopt_ctrl") -> tuple[str, str]:
         For a bad ``prefix`` (see :func:`check_prefix`).
     """
     check_prefix(prefix)
+    if gains.estimator is not None:
+        return _render_estimated(gains, prefix)
     t = c_comment_text
     ss = gains.discrete.state_space
     act = gains.actuation
@@ -223,6 +227,197 @@ void {prefix}_saturate(double motor_nm[{nm}]);
     code = "\n".join(body)
     unused = [f"    (void){v};" for v, use in (("s", "s->"), ("y", "y[")) if use not in code]
     lines += [*unused, *body]
+    rc = act.ripple_compensation
+    lines += ["}", "",
+              f"void {prefix}_ripple_compensation(double dT_E_nm, double motor_nm[2])", "{",
+              f"    motor_nm[0] = ({_num(rc.k1)}) * dT_E_nm;",
+              f"    motor_nm[1] = ({_num(rc.k2)}) * dT_E_nm;", "}", "",
+              f"void {prefix}_saturate(double motor_nm[{nm}])", "{"]
+    for m, lim in enumerate(act.motor_torque_limits_nm[:nm]):
+        lines += [f"    if (motor_nm[{m}] > {_num(lim)}) motor_nm[{m}] = {_num(lim)};",
+                  f"    if (motor_nm[{m}] < -{_num(lim)}) motor_nm[{m}] = -{_num(lim)};"]
+    lines += ["}", ""]
+    return header, "\n".join(lines)
+
+
+def _ripple_c(est: Estimator) -> list[str]:
+    """The ripple estimator's sample, in the order of operations of
+    :meth:`hevopt.runtime.EstimatedController._learn` (sums in index order)."""
+    rip = est.ripple
+    assert rip is not None
+    n = 1 + 2 * len(rip.orders)
+    names = [s.name for s in est.states]
+    ia, io = names.index(rip.angle_state), names.index(rip.observation_state)
+    q = _num(rip.coefficient_std_nm * rip.coefficient_std_nm)
+    r = _num(rip.observation_std_nm * rip.observation_std_nm)
+    out = ["    {",
+           f"        double phi[{n}], Pphi[{n}], phiP[{n}], g[{n}], Pn[{n * n}];",
+           f"        double th = s->x_hat[{ia}], den = 0.0, innov = 0.0, dh = 0.0;",
+           "        double gate = crank_synced ? 1.0 : 0.0;",
+           "        int i, j;",
+           "        phi[0] = 1.0;"]
+    for k, h in enumerate(rip.orders):
+        out += [f"        phi[{1 + 2 * k}] = cos(({_num(h)}) * th);",
+                f"        phi[{2 + 2 * k}] = sin(({_num(h)}) * th);"]
+    out += [f"        for (i = 0; i < {n}; ++i) s->ripple_P[i * {n} + i] = "
+            f"s->ripple_P[i * {n} + i] + {q};",
+            f"        for (i = 0; i < {n}; ++i) {{",
+            "            Pphi[i] = 0.0;",
+            f"            for (j = 0; j < {n}; ++j) Pphi[i] += s->ripple_P[i * {n} + j] * phi[j];",
+            "        }",
+            f"        for (i = 0; i < {n}; ++i) den += phi[i] * Pphi[i];",
+            f"        den = den + {r};",
+            f"        for (i = 0; i < {n}; ++i) innov += phi[i] * s->ripple_c[i];",
+            f"        innov = s->x_hat[{io}] - innov;",
+            f"        for (i = 0; i < {n}; ++i) g[i] = gate * Pphi[i] / den;",
+            f"        for (i = 0; i < {n}; ++i) s->ripple_c[i] = s->ripple_c[i] + g[i] * innov;",
+            f"        for (j = 0; j < {n}; ++j) {{",
+            "            phiP[j] = 0.0;",
+            f"            for (i = 0; i < {n}; ++i) phiP[j] += s->ripple_P[i * {n} + j] * phi[i];",
+            "        }",
+            f"        for (i = 0; i < {n}; ++i)",
+            f"            for (j = 0; j < {n}; ++j) Pn[i * {n} + j] = "
+            f"s->ripple_P[i * {n} + j] - g[i] * phiP[j];",
+            f"        for (i = 0; i < {n}; ++i)",
+            f"            for (j = 0; j < {n}; ++j) s->ripple_P[i * {n} + j] = "
+            f"0.5 * (Pn[i * {n} + j] + Pn[j * {n} + i]);",
+            f"        for (i = 0; i < {n}; ++i) dh += phi[i] * s->ripple_c[i];",
+            "        *ripple_nm = dh - s->ripple_c[0];",
+            "    }"]
+    return out
+
+
+def _render_estimated(gains: Gains, prefix: str) -> tuple[str, str]:
+    """:func:`render_c` for a file with an estimator: the step reads measurements."""
+    t = c_comment_text
+    est = gains.estimator
+    assert est is not None
+    ss = gains.discrete.state_space
+    act = gains.actuation
+    ne, ny, nv = len(est.states), len(est.measurements), len(est.inputs)
+    nx, nc, nu = len(ss.A), len(gains.controller.inputs), len(gains.controller.outputs)
+    nm = len(act.to_motors)
+    P = prefix.upper()
+
+    def names(signals: Sequence[Signal]) -> str:
+        return t(", ".join(f"{s.name} [{s.units}]" for s in signals))
+
+    ts = _num(gains.discrete.sample_time_s)
+    unstable = ("\n * WARNING: the file declares an unstable controller (discrete.unstable_ok);"
+                "\n * its state can grow without bound." if gains.discrete.unstable_ok else "")
+    rip = est.ripple
+    nr = 0 if rip is None else 1 + 2 * len(rip.orders)
+    if rip is None:
+        ripple_text, libm, ripple_fields = "none.", "", ""
+    else:
+        ripple_text = (f"engine orders {t(', '.join(f'{h:g}' for h in rip.orders))} and the "
+                       f"steady term, on {t(rip.angle_state)} and {t(rip.observation_state)}.")
+        libm = "\n * Uses cos() and sin() of <math.h>: link with -lm."
+        ripple_fields = (f"\n    double ripple_c[{nr}];  /* ripple estimator: coefficients */"
+                         f"\n    double ripple_P[{nr * nr}];  /* ...and their covariance, "
+                         "row by row */")
+    header = f"""/* {prefix}.h: generated by hevopt from gains file '{t(gains.problem.name)}'
+ * (schema {t(gains.schema_version)}, created {t(gains.created_utc)}), estimator of
+ * '{t(est.problem.name)}'. Do not edit.
+ *
+ * Estimator and controller, sample time {ts} s. Every sample:
+ *   x_hat = x_pred + M (y - C x_pred)        (the estimator's correction)
+ *   c     = to_controller x_hat               (the controller's inputs)
+ *   u     = controller(c), {int(gains.discrete.delay_samples)} sample(s) of delay in its state{unstable}
+ *   motor_nm = to_motors u
+ *   x_pred = Phi x_hat + Gamma v              (the prediction for the next sample)
+ *   measurements y: {names(est.measurements)}
+ *   known inputs v: {names(est.inputs)}
+ *   estimates x_hat: {names(est.states)}
+ *   controller inputs c: {names(gains.controller.inputs)}
+ *   outputs u: {names(gains.controller.outputs)}
+ *   motors   : {t(", ".join(act.motors))} (torque corrections, N m, added to the motors' references)
+ * Law: {t(gains.controller.law)}
+ *
+ * Ripple estimator: {ripple_text}
+ *
+ * API: call {prefix}_init() once, then {prefix}_step() every sample with that sample's
+ * measurements and the known inputs in force over the period that starts. The caller owns
+ * the state struct (it may set x_pred, the prior, after init); nothing is allocated and there
+ * are no globals.{libm}
+ */
+#ifndef {P}_H
+#define {P}_H
+
+#define {P}_NE {ne}
+#define {P}_NY {ny}
+#define {P}_NV {nv}
+#define {P}_NC {nc}
+#define {P}_NX {nx}
+#define {P}_NU {nu}
+#define {P}_NM {nm}
+#define {P}_SAMPLE_TIME_S {ts}
+
+typedef struct {{
+    double x[{max(nx, 1)}];  /* controller state */
+    double x_pred[{ne}];  /* estimator: prediction for the next sample */
+    double x_hat[{ne}];  /* estimator: the last sample's estimate */{ripple_fields}
+}} {prefix}_state;
+
+/* Reset the estimator to its prior x0 and the controller to its x0. */
+void {prefix}_init({prefix}_state *s);
+
+/* One sample: y[{ny}] measurements, v[{nv}] known inputs and whether the crank angle is
+ * synchronised (nonzero: the ripple estimator learns) -> u[{nu}] controller outputs,
+ * motor_nm[{nm}] motor torque corrections (N m) and *ripple_nm, the learnt ripple (N m, 0
+ * without a ripple estimator) to add to the engine-ripple model before the ripple
+ * compensation. Updates the state. */
+void {prefix}_step({prefix}_state *s, const double y[{ny}], const double v[{nv}], int crank_synced,
+    double u[{nu}], double motor_nm[{nm}], double *ripple_nm);
+
+/* Ripple compensation of Eqs. (19)-(20): motor torques (N m) that cancel an engine torque
+ * ripple dT_E_nm at the carrier: motor_nm[0] = k1 dT_E, motor_nm[1] = k2 dT_E. */
+void {prefix}_ripple_compensation(double dT_E_nm, double motor_nm[2]);
+
+/* Clip total motor torque commands to the motors' peak torques (N m), in place. */
+void {prefix}_saturate(double motor_nm[{nm}]);
+
+#endif /* {P}_H */
+"""
+    lines = [f"/* {prefix}.c: generated by hevopt. Do not edit. */",
+             *(["#include <math.h>"] if rip is not None else []),
+             f'#include "{prefix}.h"', "",
+             f"void {prefix}_init({prefix}_state *s)", "{"]
+    lines += [f"    s->x[{i}] = {_num(v)};" for i, v in enumerate(ss.x0)] or ["    s->x[0] = 0.0;"]
+    lines += [f"    s->x_pred[{i}] = {_num(v)};" for i, v in enumerate(est.x0)]
+    lines += [f"    s->x_hat[{i}] = {_num(v)};" for i, v in enumerate(est.x0)]
+    if rip is not None:
+        p0 = _num(rip.initial_std_nm * rip.initial_std_nm)
+        lines += [f"    s->ripple_c[{i}] = 0.0;" for i in range(nr)]
+        lines += [f"    s->ripple_P[{i}] = {p0 if i % (nr + 1) == 0 else '0.0'};"
+                  for i in range(nr * nr)]
+    lines += ["}", "",
+              f"void {prefix}_step({prefix}_state *s, const double y[{ny}], const double v[{nv}], "
+              "int crank_synced,", f"    double u[{nu}], double motor_nm[{nm}], double *ripple_nm)",
+              "{"]
+    body = [f"    double e[{ny}];", f"    double c[{nc}];"]
+    body += [f"    double xn[{nx}];"] if nx else []
+    # the same operations in the same order as hevopt.runtime.EstimatedController
+    body += [f"    e[{j}] = y[{j}] - ({_dot(est.C[j], 's->x_pred')});" for j in range(ny)]
+    body += [f"    s->x_hat[{i}] = s->x_pred[{i}] + ({_dot(est.M[i], 'e')});" for i in range(ne)]
+    body += [f"    c[{i}] = {_dot(est.to_controller[i], 's->x_hat')};" for i in range(nc)]
+    ctrl: list[str] = []
+    for i in range(nu):
+        dy = _dot(ss.D[i], "c")
+        ctrl.append(f"    u[{i}] = ({_dot(ss.C[i], 's->x')}) + ({dy});" if nx
+                    else f"    u[{i}] = {dy};")
+    ctrl += [f"    xn[{i}] = ({_dot(ss.A[i], 's->x')}) + ({_dot(ss.B[i], 'c')});"
+             for i in range(nx)]
+    ctrl += [f"    s->x[{i}] = xn[{i}];" for i in range(nx)]
+    ctrl += [f"    motor_nm[{m}] = {_dot(act.to_motors[m], 'u')};" for m in range(nm)]
+    ctrl += _ripple_c(est) if rip is not None else ["    (void)crank_synced;",
+                                                    "    *ripple_nm = 0.0;"]
+    pred = [f"    s->x_pred[{i}] = ({_dot(est.Phi[i], 's->x_hat')}) + ({_dot(est.Gamma[i], 'v')});"
+            for i in range(ne)]
+    # a zero controller gain reads no c, a model without inputs no v: -Wextra would flag them
+    code = "\n".join(ctrl + pred)
+    unused = [f"    (void){name};" for name in ("c", "v") if not re.search(rf"\b{name}\[", code)]
+    lines += [*body, *unused, *ctrl, *pred]
     rc = act.ripple_compensation
     lines += ["}", "",
               f"void {prefix}_ripple_compensation(double dT_E_nm, double motor_nm[2])", "{",

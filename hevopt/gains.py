@@ -20,9 +20,18 @@ C code) needs:
     ``dT_MG1 = (1 - i02)/(i01 - i02) T_r``, ``dT_MG2 = -(1 - i01)/(i01 - i02) T_r``. The
     engine-ripple split ``k1, k2`` of Eqs. (19)-(20) is carried along for the same runtime.
 
-The schema ships as ``hevopt/schemas/gains.schema.json``; :func:`validate_file` checks a file
-against it and then checks what a schema cannot (matrix shapes, the discrete controller's DC gain
-against the continuous gain, the actuation split against the gear ratios, the parameters' hash).
+Schema 2.0 adds ``estimator``: the discrete Kalman filter the controller runs on when it reads
+the car's sensors rather than its own inputs (the matrices in predictor/corrector form, the
+measurement vector's and the known inputs' names and units, the sensor set, the sample time,
+``to_controller`` from the estimate to the controller's inputs, and optionally the harmonic
+ripple estimator's orders and tuning); the rest is 1.0's. A controller on measured signals is
+written as 1.0, one with an estimator as 2.0 (which requires the block); both are read.
+
+The schemas ship as ``hevopt/schemas/gains.schema.json`` (1.0) and ``gains-2.schema.json``
+(2.0); :func:`validate_file` checks a file against its version's schema and then checks what a
+schema cannot (matrix shapes, the discrete controller's DC gain against the continuous gain, the
+actuation split against the gear ratios, the parameters' hash; the estimator's:
+:mod:`hevopt.gainsest`).
 :func:`load_gains` returns a frozen :class:`Gains`; ``Gains.to_dict()`` gives back exactly the
 file's data, so ``write_gains(p, load_gains(p))`` rewrites a file byte for byte.
 """
@@ -50,16 +59,21 @@ from .requirements import RegionSpec  # re-exported: hevopt.gains.RegionSpec sta
 from .strictjson import check_tree, json_path, read_json
 
 __all__ = [
+    "ESTIMATOR_SCHEMA_VERSION",
     "SCHEMA_VERSION",
+    "SCHEMA_VERSIONS",
     "Actuation",
     "Controller",
     "Discrete",
+    "Estimator",
+    "EstimatorProblem",
     "Gains",
     "Generator",
     "ModelInfo",
     "ProblemInfo",
     "RegionSpec",
     "RequirementsInfo",
+    "RippleLearning",
     "RippleSplit",
     "Signal",
     "StateSpace",
@@ -76,7 +90,15 @@ __all__ = [
 ]
 
 SCHEMA_VERSION = "1.0"
-"""Version of the gains format written by this hevopt (``schema_version`` in the file)."""
+"""Version of the gains format written for a controller on measured signals."""
+
+ESTIMATOR_SCHEMA_VERSION = "2.0"
+"""Version written for a controller that runs on a state estimator (the ``estimator`` block)."""
+
+SCHEMA_VERSIONS = (SCHEMA_VERSION, ESTIMATOR_SCHEMA_VERSION)
+"""The versions this hevopt reads: 1.0 files are read unchanged, 2.0 adds ``estimator``."""
+
+_SCHEMA_FILES = {"1.0": "gains.schema.json", "2.0": "gains-2.schema.json"}
 
 Matrix = tuple[tuple[float, ...], ...]
 
@@ -222,8 +244,61 @@ class RequirementsInfo:
 
 
 @dataclass(frozen=True)
+class EstimatorProblem:
+    """The observer-design problem the estimator of a 2.0 file was designed by."""
+
+    name: str
+    file: str
+    kind: str
+
+
+@dataclass(frozen=True)
+class RippleLearning:
+    """The harmonic ripple estimator of a 2.0 file's estimator (a recursive least squares in
+    crank angle, :mod:`hevopt.estimation.ripple`), run after the filter's correction."""
+
+    type: str
+    law: str
+    orders: tuple[float, ...]
+    angle_state: str
+    observation_state: str
+    coefficient_std_nm: float
+    observation_std_nm: float
+    initial_std_nm: float
+
+
+@dataclass(frozen=True)
+class Estimator:
+    """The Kalman filter a 2.0 file's controller runs on (predictor/corrector form).
+
+    Every sample ``k``: ``x_hat = x_pred + M (y - C x_pred)`` on the measurements ``y``; the
+    controller's inputs are ``to_controller @ x_hat``; ``x_pred = Phi x_hat + Gamma v`` with
+    ``v`` the known inputs in force over the period that starts; ``x_pred = x0`` at first.
+    """
+
+    type: str
+    law: str
+    problem: EstimatorProblem
+    sample_time_s: float
+    states: tuple[Signal, ...]
+    measurements: tuple[Signal, ...]
+    inputs: tuple[Signal, ...]
+    sensors: Mapping[str, Any]
+    measurement_variances: tuple[float, ...]
+    process_std: tuple[float, ...]
+    Phi: Matrix
+    Gamma: Matrix
+    C: Matrix
+    M: Matrix
+    x0: tuple[float, ...]
+    to_controller: Matrix
+    error_spectral_radius: float
+    ripple: RippleLearning | None
+
+
+@dataclass(frozen=True)
 class Gains:
-    """A gains file (schema version :data:`SCHEMA_VERSION`) as a frozen dataclass.
+    """A gains file (schema version 1.0, or 2.0 with an estimator) as a frozen dataclass.
 
     ``achieved`` is a read-only mapping of what the design reached (at least
     ``requirements_met``, ``poles``, ``min_damping``, ``settling_time_s`` and the discrete-time
@@ -242,6 +317,8 @@ class Gains:
     discrete: Discrete
     requirements: RequirementsInfo
     achieved: Mapping[str, Any]
+    estimator: Estimator | None = dataclasses.field(default=None,
+                                                    metadata={"omit_if_none": True})
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON data, exactly what :func:`write_gains` writes."""
@@ -318,10 +395,11 @@ def _build(cls: type, data: Mapping[str, Any]) -> Any:
 # ---------------------------------------------------------------------------------------------
 # schema and validation
 
-@functools.lru_cache(maxsize=1)
-def schema() -> dict[str, Any]:
-    """The JSON Schema of gains files shipped with the package (``schemas/gains.schema.json``)."""
-    text = (resources.files("hevopt") / "schemas" / "gains.schema.json").read_text("utf-8")
+@functools.lru_cache(maxsize=2)
+def schema(version: str = SCHEMA_VERSION) -> dict[str, Any]:
+    """The JSON Schema of gains files of ``version`` (one of :data:`SCHEMA_VERSIONS`) shipped
+    with the package (``schemas/gains.schema.json``, ``schemas/gains-2.schema.json``)."""
+    text = (resources.files("hevopt") / "schemas" / _SCHEMA_FILES[version]).read_text("utf-8")
     return json.loads(text)
 
 
@@ -414,11 +492,15 @@ def check_document(doc: Any, file: str | Path = "<gains>") -> None:
     import jsonschema
 
     check_tree(doc, file)  # depth, finite numbers of bounded magnitude: before the schema walks it
-    validator = jsonschema.Draft202012Validator(schema())
+    # a 2.0 document is checked against the 2.0 schema; anything else against 1.0's, whose
+    # schema_version const then names what is wrong
+    ver = doc.get("schema_version") if isinstance(doc, dict) else None
+    ver = ver if ver in SCHEMA_VERSIONS else SCHEMA_VERSION
+    validator = jsonschema.Draft202012Validator(schema(ver))
     err = jsonschema.exceptions.best_match(validator.iter_errors(doc))
     if err is not None:
         raise ProblemError(file, json_path(err.absolute_path), err.instance,
-                           f"schema {SCHEMA_VERSION}: {err.message}")
+                           f"schema {ver}: {err.message}")
 
     def bad(key: str, value: Any, allowed: str) -> ProblemError:
         return ProblemError(file, key, value, allowed)
@@ -518,6 +600,10 @@ def check_document(doc: Any, file: str | Path = "<gains>") -> None:
         if ok and not all(all(isinstance(x, int | float) and math.isfinite(x) for x in p)
                           for p in vals):
             raise bad(f"achieved.{key}", vals, "finite [re, im] pairs")
+    if "estimator" in doc:
+        from .gainsest import check_estimator
+
+        check_estimator(doc, bad)
 
 
 def validate_file(path: str | Path) -> dict[str, Any]:
@@ -536,9 +622,9 @@ def validate_file(path: str | Path) -> dict[str, Any]:
     doc = read_json(p)
     if isinstance(doc, dict) and isinstance(doc.get("schema_version"), str):
         major = doc["schema_version"].split(".")[0]
-        if major != SCHEMA_VERSION.split(".")[0]:
+        if major not in {v.split(".")[0] for v in SCHEMA_VERSIONS}:
             raise ProblemError(p, "schema_version", doc["schema_version"],
-                               f"this hevopt reads schema version {SCHEMA_VERSION}")
+                               f"this hevopt reads schema versions {', '.join(SCHEMA_VERSIONS)}")
     check_document(doc, p)
     return doc
 

@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from .params import TwoMassParams, VehicleParams
     from .problem import Problem
 
-__all__ = ["gain_units", "lmi_gains", "scalar_gains"]
+__all__ = ["estimator_gains", "gain_units", "lmi_gains", "scalar_gains"]
 
 
 def gain_units(rm: Any) -> list[list[str]]:
@@ -262,3 +262,102 @@ def lmi_gains(problem: Problem, spec: TuningSpec,
                  discrete=_discrete_controller(K, spec.sample_time_s, spec.delay_samples),
                  requirements=_requirements_info(spec.requirements, core["regions"]),
                  achieved=_jsonable(achieved))
+
+
+_ESTIMATOR_SIGNALS = {
+    "theta_e": ("rad", "crank angle", "positive in the engine's rotation"),
+    "phi_Dp": _SIGNALS["phi_Dp"], "phi_Ds": _SIGNALS["phi_Ds"], "phi_Ti": _SIGNALS["phi_Ti"],
+    "w_e": ("rad/s", "engine (crank) speed", "positive in the engine's rotation"),
+    "w_pc": ("rad/s", "planet carrier speed", "positive in the engine's rotation"),
+    "w_r": ("rad/s", "ring gear speed", "positive driving forward"),
+    "w_w": ("rad/s", "wheel speed", "positive driving forward"),
+    "w_b": ("rad/s", "body speed as a wheel speed (x / r_w)", "positive driving forward"),
+    "T_mg1": ("N m", "MG1's actual torque (its command through the motor's lag)",
+              "positive in MG1's positive rotation sense"),
+    "T_mg2": ("N m", "MG2's actual torque (its command through the motor's lag)",
+              "positive in MG2's positive rotation sense"),
+    "d_eng": ("N m", "engine torque the controller's engine model misses (a random walk)",
+              "positive when the engine gives more than the model"),
+    "theta_pc": ("rad", "carrier angle from the two resolvers by the gear set's kinematics",
+                 "positive in the engine's rotation"),
+    "w_mg1": ("rad/s", "MG1 resolver's tracked speed", "positive in MG1's positive sense"),
+    "w_mg2": ("rad/s", "MG2 resolver's tracked speed", "positive in MG2's positive sense"),
+    "T_MG1_cmd": ("N m", "MG1 torque command in force over the period (total, corrections "
+                         "included)", "positive in MG1's positive rotation sense"),
+    "T_MG2_cmd": ("N m", "MG2 torque command in force over the period (total, corrections "
+                         "included)", "positive in MG2's positive rotation sense"),
+    "T_eng_model": ("N m", "the controller's engine torque model over the period (steady "
+                           "term and ripple at the measured crank angle)",
+                    "positive driving the crank forward"),
+    "T_road": ("N m", "road load at the wheels over the period", "positive resisting"),
+}
+
+
+def _est_signal(name: str, definition: str | None = None) -> Signal:
+    units, text, sign = _ESTIMATOR_SIGNALS[name]
+    return Signal(name=name, units=units, definition=definition or text, sign=sign)
+
+
+def estimator_gains(controller: Gains, problem: Problem, est: Any, sensors: Any,
+                    ripple: Any = None) -> Gains:
+    """A 2.0 gains document: ``controller`` (a 1.0 document) running on the chain estimator
+    ``est`` (:class:`hevopt.estimation.chain.ChainEstimator`) designed by ``problem`` (an
+    observer-design problem) for ``sensors`` (:class:`hevopt.sensors.SensorSet`), with the
+    ripple estimator ``ripple`` (:class:`hevopt.estimation.ripple.RippleEstimator`) or none.
+
+    The estimator's measurements are :data:`~hevopt.estimation.chain.ESTIMATOR_MEASUREMENTS`
+    (the wheel speed from the ABS sensor, the crank angle from the tooth wheel), its known
+    inputs :data:`~hevopt.estimation.chain.ESTIMATOR_INPUTS`; ``to_controller`` gives each of
+    the controller's inputs from the estimate (:func:`hevopt.gainsest.controller_input_row`).
+
+    Raises
+    ------
+    ValueError
+        When a controller input is not one the estimator gives.
+    """
+    from .estimation.chain import ESTIMATOR_INPUTS, ESTIMATOR_MEASUREMENTS, ESTIMATOR_STATES
+    from .gains import ESTIMATOR_SCHEMA_VERSION, Estimator, EstimatorProblem, RippleLearning
+    from .gainsest import controller_input_row
+
+    def mat(m: Any) -> tuple[tuple[float, ...], ...]:
+        return tuple(tuple(float(x) for x in row) for row in np.asarray(m, dtype=float))
+
+    rows = []
+    for s in controller.controller.inputs:
+        row = controller_input_row(s.name, ESTIMATOR_STATES, controller.actuation.eta)
+        if row is None:
+            raise ValueError(f"the chain estimator gives no controller input {s.name!r}")
+        rows.append(row)
+    rec = est.record()
+    learning = None if ripple is None else RippleLearning(
+        type="harmonic-rls",
+        law=("while the crank is synchronised: c += g (d - phi(theta) . c) with the Kalman gain "
+             "g of a random walk of the coefficients c = [c_0, a_h, b_h, ...], phi(theta) = [1, "
+             "cos(h theta), sin(h theta), ...]; the learnt ripple is phi(theta) . c - c_0"),
+        orders=tuple(float(h) for h in ripple.orders), angle_state="theta_e",
+        observation_state="d_eng", coefficient_std_nm=float(ripple.coefficient_std_nm),
+        observation_std_nm=float(ripple.observation_std_nm),
+        initial_std_nm=float(ripple.initial_std_nm))
+    block = Estimator(
+        type="kalman-current-estimate",
+        law=("every sample: x_hat = x_pred + M (y - C x_pred) on the measurements y; the "
+             "controller's inputs = to_controller x_hat; x_pred = Phi x_hat + Gamma v with v "
+             "the known inputs over the period that starts (stationary Kalman gain, dlqe)"),
+        problem=EstimatorProblem(name=problem.name, file=problem.file.name, kind=problem.kind),
+        sample_time_s=float(est.sample_time_s),
+        states=tuple(_est_signal(k) for k in ESTIMATOR_STATES),
+        measurements=tuple(_est_signal(k, "crank angle from the 60-2 tooth wheel"
+                                       if k == "theta_e" else
+                                       "ABS wheel speed" if k == "w_w" else None)
+                           for k in ESTIMATOR_MEASUREMENTS),
+        inputs=tuple(_est_signal(k) for k in ESTIMATOR_INPUTS),
+        sensors=_jsonable(sensors.to_dict()),
+        measurement_variances=tuple(rec.measurement_variances),
+        process_std=tuple(rec.process_std),
+        Phi=mat(est.Phi), Gamma=mat(est.Gamma), C=mat(est.C), M=mat(est.M),
+        x0=tuple(0.0 for _ in ESTIMATOR_STATES), to_controller=mat(rows),
+        error_spectral_radius=float(rec.spectral_radius), ripple=learning)
+    extra = [k for k in controller.generator.versions if k not in ("python", "hevopt")]
+    generator = dataclasses.replace(controller.generator, versions=versions("control", *extra))
+    return dataclasses.replace(controller, schema_version=ESTIMATOR_SCHEMA_VERSION,
+                               created_utc=utc_now(), generator=generator, estimator=block)

@@ -2,7 +2,7 @@
 
 The torque OCP's stage functions are compiled to C shared libraries (the system's C compiler,
 :data:`JIT_FLAGS`) and kept in a cache folder (:func:`jit_cache_dir`) under the hash of their
-generated C code, so that a second build of the same NLP (a sweep's child process, the next
+generated C code, so that a second build of the same NLP (a sweep's Dask worker, the next
 run) loads them in milliseconds instead of compiling for seconds.
 
 Loading a shared library runs code (its constructors) in this process, so the cache loads a
@@ -348,6 +348,11 @@ def compile_functions(functions: Sequence[ca.Function]) -> tuple[list[ca.Functio
                     loaded[i] = _load(u.function.name(), copy)
             hits = sum(f is not None for f in loaded)
             todo = [i for i, f in enumerate(loaded) if f is None]
+            if todo and cache.trusted and cache.writable:
+                # a first run would compile in silence (5-20 s on two cores); a cache that
+                # cannot keep them is reported after the compile instead
+                _say(f"compiling {len(todo)} function{'s' if len(todo) > 1 else ''} to C once "
+                     f"(about 5-20 s; cached in {cache.path})")
             built = _compile(cc, [units[i] for i in todo], tmpdir) if todo else []
             if isinstance(built, str):
                 _say(f"{built}; the OCP's stage functions are evaluated uncompiled (slower)")

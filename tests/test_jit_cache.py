@@ -225,3 +225,16 @@ def test_a_cache_owned_by_another_user_is_not_trusted(cache, tmp_path, capsys, m
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "owned by another user" in err[0], err
     assert "private temporary folder" in note
+
+
+def test_a_first_compile_says_so_once(cache, capsys):
+    """A first run compiles for seconds: one line says so, and where the result is kept; a
+    second build of the same functions loads them and says nothing."""
+    from hevopt import jitcache
+
+    jitcache._said.clear()
+    compile_functions([_tiny("first_compile")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "compiling 1 function to C once" in err[0] and str(cache) in err[0]
+    (g,), note = compile_functions([_tiny("first_compile")])
+    assert "1 of 1 from the cache" in note and capsys.readouterr().err == ""

@@ -34,14 +34,19 @@ The observer-based event strategies (:mod:`hevopt.observer_strategies`) are this
 (:data:`hevopt.problem.KIND_STRATEGIES`).
 
 Outputs: ``result.json`` (``estimator``, ``ripple``, ``loops.<name>.through_estimator`` and
-``.full_state``, ``verification``) and ``estimator.png`` (the error dynamics' eigenvalues).
+``.full_state``, ``verification``), ``estimator.png`` (the error dynamics' eigenvalues) and,
+when ``[loops].feedback`` names a gain-tuning problem at the same sample time, ``gains.json``
+(schema 2.0, :mod:`hevopt.gains`): that problem's controller with this estimator in front of
+it, for ``hevopt export c``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -171,8 +176,15 @@ def solve(problem: Problem, *, progress: bool = False) -> ObserverDesignResult:
     t_design = time.perf_counter() - t0
     loops: dict[str, ObserverLoop] = {}
     plot: dict[str, Any] = {"eigenvalues": est.eigenvalues}
+    controller_gains = None
     if spec.feedback is not None:
-        fb = resolve_tunings({"feedback": spec.feedback})["feedback"]
+        if spec.feedback.gain_f is None and spec.feedback.tuning is not None:
+            # solved here rather than by resolve_tunings: the same solve gives f and the
+            # controller's gains document that gains.json carries
+            controller_gains = _tuning_gains(spec.feedback.tuning)
+            fb = dataclasses.replace(spec.feedback, gain_f=float(controller_gains.controller.f))
+        else:
+            fb = resolve_tunings({"feedback": spec.feedback})["feedback"]
         f = fb.resolve()
         rel = chain_relative(v, "motors")
         s1, s2 = (float(x) for x in ring_torque_split()(v.gear_set.i01, v.gear_set.i02))
@@ -196,11 +208,36 @@ def solve(problem: Problem, *, progress: bool = False) -> ObserverDesignResult:
     verification = None
     if spec.verification is not None:
         verification, plot["traces"] = _verify(problem, spec, est, rip)
+    if controller_gains is not None and math.isclose(
+            controller_gains.discrete.sample_time_s, Ts, rel_tol=1e-12):
+        from ..gainsdoc import estimator_gains
+
+        # an attachment (not in result.json): write_outputs writes it as gains.json
+        plot["gains"] = estimator_gains(controller_gains, problem, est, spec.sensors, rip)
     stats = {"wall_time_s": time.perf_counter() - t0, "design_s": t_design}
     return ObserverDesignResult(
         kind=problem.kind, status=Status.SOLVED, problem=problem.record(),
         sensors=spec.sensors.to_dict(), estimator=est.record(), ripple=rip.record(),
         loops=loops, verification=verification, stats=stats, plot=plot)
+
+
+@lru_cache(maxsize=4)
+def _solved_tuning(source: Any) -> Any:
+    from ..problem import kind_module
+
+    problem = source.problem
+    gains = kind_module(problem.kind).solve(problem).gains
+    if gains is None or gains.controller.f is None:
+        raise NoSolutionError(f"the gain-tuning problem {problem.file.name} gave no gain f")
+    return gains
+
+
+def _tuning_gains(path: Path) -> Any:
+    """The gains document (1.0) of the gain-tuning problem at ``path``, solved once per
+    content (:func:`hevopt.kinds.tuned_gain.load_tuning`'s key)."""
+    from .tuned_gain import load_tuning
+
+    return _solved_tuning(load_tuning(path))
 
 
 def _verify(problem: Problem, spec: ObserverSpec, est: Any, rip: Any
@@ -224,11 +261,16 @@ def _verify(problem: Problem, spec: ObserverSpec, est: Any, rip: Any
 
 def write_outputs(result: ObserverDesignResult, out: Path, *, figures: bool = True
                   ) -> list[Path]:
-    """``result.json`` and ``estimator.png``, as one set (:class:`hevopt.outputs.OutputSet`)."""
+    """``result.json``, ``estimator.png`` and (when designed) ``gains.json``, as one set
+    (:class:`hevopt.outputs.OutputSet`)."""
+    from ..gains import write_gains
     from ..outputs import OutputSet
 
+    gains = (result.plot or {}).get("gains")
     with OutputSet(out) as s:
         s.result(result)
+        if gains is not None:
+            write_gains(s.path("gains.json"), gains)
         if figures:
             s.figure("estimator.png", _figure(result))
     return s.written
@@ -288,6 +330,10 @@ def summary(result: ObserverDesignResult) -> str:
                          f"{_fmt(None if m.delay_margin_s is None else 1e3 * m.delay_margin_s, '.2f')}"
                          f" ms, sensitivity peak {m.sensitivity_peak:.2f}"
                          + ("" if m.closed_loop_stable else "  UNSTABLE"))
+    gains = (result.plot or {}).get("gains")
+    if gains is not None:
+        lines.append(f"  gains.json: the controller of {gains.problem.file} on this estimator "
+                     f"(schema {gains.schema_version}; hevopt export c runs both)")
     ver = result.verification
     if ver is not None:
         er = ver.errors
