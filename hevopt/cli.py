@@ -46,6 +46,19 @@ def _parser() -> argparse.ArgumentParser:
     x.add_argument("--out", type=Path, default=None,
                    help="folder for the problem file (default: results/<study>-sample-<N>/)")
 
+    i = sub.add_parser("init", help="write a complete, commented problem file of a kind to start from",
+                       description="Write a problem file of KIND that solves as written, every key "
+                                   "explained, and the vehicle file it names beside it.")
+    i.add_argument("kind", metavar="KIND", help="analysis, gain-tuning, event, compare, torque-ocp, "
+                                                "study, observer-design, ...")
+    i.add_argument("--out", type=Path, default=None, metavar="FILE",
+                   help="the problem file (default: KIND.toml in the current folder)")
+    i.add_argument("--vehicle", nargs="?", const="vehicle.toml", default=None, metavar="FILE",
+                   help="name of the vehicle file written beside it, a copy of the reference vehicle "
+                        "to edit (default without this option: reference-vehicle.toml; with it "
+                        "and no name: vehicle.toml)")
+    i.add_argument("--force", action="store_true", help="overwrite existing files")
+
     v = sub.add_parser("validate", help="check a gains.json against its schema, or a problem file")
     v.add_argument("file", type=Path)
 
@@ -75,17 +88,18 @@ def _fail(exc: BaseException) -> int:
 
 
 def _on_sigterm(signum: int, frame: object) -> None:
-    """End the sweep's child process and delete the staged outputs, then die of SIGTERM.
+    """Kill the local Dask clusters' workers (a sweep's, a study's), remove their scratch
+    folders and delete the staged outputs, then die of SIGTERM.
 
     Python runs this between bytecodes of the main thread, and also within a CasADi solve
-    (its IPOPT iterations check for signals). The child would die with this process anyway
-    (``PR_SET_PDEATHSIG``, see :mod:`hevopt.sweep`), and a run killed outright leaves staged
-    outputs that the next run deletes; this just leaves nothing behind now.
+    (its IPOPT iterations check for signals). The workers would die with this process anyway
+    (see :mod:`hevopt.study.execute`), and a run killed outright leaves staged outputs that
+    the next run deletes; this just leaves nothing behind now.
     """
     import os
     import signal
 
-    for name in ("hevopt.sweep", "hevopt.outputs"):
+    for name in ("hevopt.study.execute", "hevopt.outputs"):
         mod = sys.modules.get(name)
         if mod is not None:
             mod.abandon_all()
@@ -162,6 +176,16 @@ def _study(args: argparse.Namespace) -> int:
     return 0
 
 
+def _init(args: argparse.Namespace) -> int:
+    from .templates import write_template
+
+    written = write_template(args.kind, args.out, vehicle=args.vehicle, force=args.force)
+    print("wrote: " + ", ".join(str(p) for p in written))
+    problem = args.out if args.out is not None else Path(f"{args.kind}.toml")
+    print(f"solve it with: hevopt solve {problem}")
+    return 0
+
+
 def _validate(args: argparse.Namespace) -> int:
     path: Path = args.file
     if path.suffix == ".toml":
@@ -196,7 +220,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from .errors import HevoptError
 
-    handlers = {"solve": _solve, "validate": _validate, "export": _export, "study": _study}
+    handlers = {"solve": _solve, "validate": _validate, "export": _export, "study": _study,
+                "init": _init}
     try:
         return handlers[args.command](args)
     except HevoptError as exc:

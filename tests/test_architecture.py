@@ -275,3 +275,48 @@ def test_shared_numerics_have_one_home():
         assert [f for f in found if f.startswith(home + ":")], f"{what}: not in {home}"
         others = [f for f in found if not f.startswith(home + ":")]
         assert not others, f"{what} written again (use {home}): {others}"
+
+
+# ---------------------------------------------------------------------------------------------
+# processes: started by Dask (hevopt.study.execute), never by hand
+
+PROCESS_MODULES = {"subprocess", "multiprocessing", "concurrent.futures"}
+PROCESS_CALLS = {"fork", "forkpty", "posix_spawn", "posix_spawnp", "system", "popen",
+                 "execv", "execve", "execvp", "spawnv", "spawnl", "prctl"}
+PROCESS_USERS = {"hevopt/jitcache.py": "runs the C compiler"}
+"""Modules allowed to start a process themselves, and why."""
+
+
+def _process_plumbing(pkg: Path = PKG, root: Path = ROOT) -> list[str]:
+    """``file:line`` of every import of a process module and every fork/exec/prctl call."""
+    found: list[str] = []
+    for path in sorted(pkg.rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        rel = path.relative_to(root).as_posix()
+        for node in ast.walk(tree):
+            names: list[str] = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            hit = any(n.split(".")[0] in PROCESS_MODULES or n in PROCESS_MODULES for n in names)
+            if isinstance(node, ast.Attribute) and node.attr in PROCESS_CALLS:
+                hit = True
+            if hit:
+                found.append(f"{rel}:{node.lineno}")
+    return found
+
+
+def test_no_module_starts_processes_by_hand():
+    """Parallel work goes through the executor layer (Dask); only the modules of
+    :data:`PROCESS_USERS` start a process themselves."""
+    found = [f for f in _process_plumbing() if f.split(":")[0] not in PROCESS_USERS]
+    assert not found, f"processes started by hand (use hevopt.study.execute): {found}"
+
+
+def test_the_process_check_finds_a_child_process(tmp_path):
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "m.py").write_text("import os\nimport subprocess\n\n\ndef f():\n"
+                              "    os.fork()\n    libc.prctl(1, 9)\n")
+    assert _process_plumbing(pkg, tmp_path) == ["pkg/m.py:2", "pkg/m.py:6", "pkg/m.py:7"]

@@ -22,7 +22,7 @@ def _no_nlp(*args, **kwargs):
 @pytest.fixture
 def no_nlp(monkeypatch):
     monkeypatch.setattr(hevopt.ocp.EventNLP, "__init__", _no_nlp)
-    monkeypatch.setattr(hevopt.ocp, "build_event_nlp", _no_nlp)  # hevopt.sweep's look-up
+    monkeypatch.setattr(hevopt.ocp, "build_event_nlp", _no_nlp)  # ocp_sweep's look-up
     monkeypatch.setattr(hevopt.ocp.solve, "build_event_nlp", _no_nlp)  # solve_event_ocp's
     monkeypatch.setattr(hevopt.kinds.ocp, "build_event_nlp", _no_nlp)
     monkeypatch.setenv("HEVOPT_WORKERS", "0")

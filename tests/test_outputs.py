@@ -332,19 +332,21 @@ def test_write_json_refuses_non_finite_numbers(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------
-# item 7: a sweep child never outlives its parent
+# item 7: a sweep's Dask worker never outlives its parent, and leaves no folder
 
 PARENT = textwrap.dedent("""
-    import sys, time
-    import hevopt.sweep as sweep
+    import signal, sys, time
+    from hevopt.cli import _on_sigterm
+    from hevopt.study.execute import _LIVE, Background
 
-    # the child: the real hevopt.sweep main, its solve replaced by a long sleep
-    sweep._CHILD = [sys.executable, "-c",
-                    "import sys, time; import hevopt.sweep as s; "
-                    "s.solve_points = lambda *a, **k: time.sleep(60) or []; "
-                    "sys.exit(s.main())"]
-    w = sweep.SweepWorker.start_tasks([(None, None, None, (0.5,))])
-    print(w._proc.pid, flush=True)
+    def sleep(context, item):  # a solve that takes long
+        time.sleep(60)
+
+    signal.signal(signal.SIGTERM, _on_sigterm)  # as the CLI's solve does
+    job = Background(sleep, None, [(0, 0)])
+    while not any(live.pids for live in _LIVE.values()):
+        time.sleep(0.05)
+    print(next(iter(_LIVE.values())).pids[0], flush=True)
     time.sleep(60)
 """)
 
@@ -359,27 +361,32 @@ def _gone(pid: int) -> bool:
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 @pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
-def test_sweep_child_dies_with_its_parent(tmp_path, sig):
+def test_sweep_worker_dies_with_its_parent(tmp_path, sig):
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     env = dict(os.environ, TMPDIR=str(tmp))
     parent = subprocess.Popen([sys.executable, "-c", PARENT], stdout=subprocess.PIPE, text=True,
                               env=env, cwd=ROOT)
+    child = None
     try:
         child = int(parent.stdout.readline())
         time.sleep(0.5)
         assert not _gone(child)
+        assert [p.name[:12] for p in tmp.iterdir()] == ["hevopt-dask-"]  # its scratch folder
         parent.send_signal(sig)
-        parent.wait(5)
+        parent.wait(10)
         t0 = time.monotonic()
-        while not _gone(child) and time.monotonic() - t0 < 5:
+        while not _gone(child) and time.monotonic() - t0 < 10:
             time.sleep(0.05)
         assert _gone(child)
     finally:
         parent.kill()
         parent.wait()
-        if not _gone(child):
+        if child is not None and not _gone(child):
             os.kill(child, signal.SIGKILL)
+    if sig == signal.SIGKILL:  # no handler ran: the next cluster's start removes the folder
+        subprocess.run([sys.executable, "-c", "from hevopt.study.execute import _Live; "
+                        "_Live().remove()"], env=env, cwd=ROOT, check=True)
     assert list(tmp.iterdir()) == []  # no temporary folder or file left
 
 

@@ -4,11 +4,12 @@ The OCP of :mod:`hevopt.ocp` is solved on the event plant (nominal vehicle), its
 replayed by the event controller as feedforward (``ocp``) and with the transfer-path feedback
 (``ocp_feedback``), beside the paper's strategies, on the nominal and the perturbed plants;
 a sweep over the cranking time gives the Pareto front of peak |a_x| against cranking time
-(its solves in a second process beside the main solve, :mod:`hevopt.sweep`; a sweep time equal
-to the given cranking time is the main solve itself), and the optimal torques are re-simulated
-with CVODES. The strategies ``ocp`` and ``ocp_feedback`` (for the event and compare kinds too)
-are this kind's: :data:`EVENT_STRATEGIES` (:mod:`hevopt.kinds.ocp_strategies`), which
-:mod:`hevopt.strategies` finds here by name.
+(some of its solves on a Dask worker process beside the main solve,
+:mod:`hevopt.kinds.ocp_sweep`; a sweep time equal to the given cranking time is the main solve
+itself), and the optimal torques are re-simulated with CVODES. The strategies ``ocp`` and
+``ocp_feedback`` (for the event and compare kinds too) are this kind's:
+:data:`EVENT_STRATEGIES` (:mod:`hevopt.kinds.ocp_strategies`), which :mod:`hevopt.strategies`
+finds here by name.
 
 Tables::
 
@@ -76,11 +77,11 @@ from ..records import ProblemRecord, Record, Status, attachment
 from ..results import atomic_write
 from ..simulate import EVENTS, EventRun, EventSetup, EventSpec, PlantPerturbation
 from ..strategies import Strategy, known_strategies, parse_feedback_gain, strategy_kind
-from ..sweep import SweepWorker, solve_points, sweep_workers
 from .event import _event_spec, _fmt, _perturbations, parse_settings
 from .event_records import StrategyRecord, TimeseriesRef, TrajectoryRef
 from .ocp_records import OCPBlock, ParetoRow, PhaseRecord, solver_outcome
 from .ocp_strategies import EVENT_STRATEGIES, parse_ocp_table
+from .ocp_sweep import solve_points, solve_task, sweep_workers
 
 __all__ = ["EVENT_STRATEGIES", "OCPProblemSpec", "OCPResult", "parse", "solve", "summary",
            "write_outputs"]
@@ -300,8 +301,11 @@ def _eval_setup(plan: Any, sol: OCPSolution) -> Any:
     return plan
 
 
-def solve(problem: Problem, *, progress: bool = False) -> OCPResult:
-    """Solve the OCP, replay it beside the other strategies, sweep, re-simulate."""
+def solve(problem: Problem, *, progress: bool = False, resolver: Any = None) -> OCPResult:
+    """Solve the OCP, replay it beside the other strategies, sweep, re-simulate.
+
+    ``resolver``: a study worker's :class:`hevopt.ocp.warm.OCPResolver` (its NLP re-used and
+    its nominal solution the warm start, when it solves this OCP)."""
     from ..simulate import NOMINAL, event_setup, run_event
 
     spec: OCPProblemSpec = problem.spec
@@ -314,15 +318,21 @@ def solve(problem: Problem, *, progress: bool = False) -> OCPResult:
 
     spec = replace(spec, strategy_options=resolve_tunings(spec.strategy_options))
     spec = replace(spec, ocp=spec.planned_ocp())
-    nlp = build_event_nlp(spec.ocp, plan, spec.transcription)
+    if resolver is not None and resolver.serves(spec.ocp, spec.transcription):
+        nlp, _ = resolver.nlp_for(plan)
+    else:
+        resolver = None
+        nlp = build_event_nlp(spec.ocp, plan, spec.transcription)
     if progress:
         print(f"  torque OCP ({spec.ocp.event}): N = {nlp.N}, {spec.transcription.method}, "
               f"{spec.transcription.solver}; NLP built in {nlp.build_time_s:.2f} s", flush=True)
-    # the sweep's child process starts after the build: it finds the compiled stage
-    # functions in the cache
+    # the sweep's worker starts after the build: it finds the compiled stage functions in the
+    # cache
     sweep = _start_sweep(spec, plan)
     try:
-        sol = solve_event_ocp(spec.ocp, plan, spec.transcription, nlp=nlp, progress=progress)
+        sol = (resolver.solve(plan, nlp=nlp, progress=progress)[0] if resolver is not None
+               else solve_event_ocp(spec.ocp, plan, spec.transcription, nlp=nlp,
+                                    progress=progress))
         if progress:
             print(f"  solved: {sol.status}, objective {sol.objective:.6g}, "
                   f"{describe(solve_phases(sol.stats))}; cranking time {sol.crank_time_s:.3f} s",
@@ -419,12 +429,14 @@ def _sweep_below_plan(spec: OCPProblemSpec, sol: OCPSolution, pareto: list[Paret
 @dataclass
 class _Sweep:
     """How the Pareto sweep's solves are shared: ``same`` are the main solve itself (the given
-    cranking time), ``worker`` solves its times in a child process, the rest are solved here
-    after the main solve."""
+    cranking time), ``worker`` solves ``there`` on a Dask worker process (:mod:`.ocp_sweep`),
+    ``local`` are solved here after the main solve."""
 
     same: frozenset[float]
     local: tuple[float, ...]
-    worker: SweepWorker | None
+    there: tuple[float, ...] = ()
+    worker: Any = None
+    """The :class:`hevopt.study.execute.Background` job solving ``there``."""
 
     def stop(self) -> None:
         if self.worker is not None:
@@ -433,7 +445,7 @@ class _Sweep:
     def summary(self) -> dict[str, Any]:
         w = self.worker
         return {"same_as_main_solve": sorted(self.same), "here": list(self.local),
-                "second_process": list(w.times) if w is not None else [],
+                "second_process": list(self.there),
                 "second_process_error": w.error if w is not None else None}
 
 
@@ -442,20 +454,25 @@ def _start_sweep(spec: OCPProblemSpec, plan: EventSetup) -> _Sweep:
     same = frozenset(T for T in spec.pareto_crank_times_s if hi == lo and T == lo)
     todo = [T for T in spec.pareto_crank_times_s if T not in same]
     if not todo or sweep_workers() == 0:
-        return _Sweep(same, tuple(todo), None)
+        return _Sweep(same, tuple(todo))
+    from ..study.execute import Background
+
     # the main solve counts as about one and a half sweep solves when the cranking time is
     # free (crank-ocp.toml: 188 iterations, polish 2, against 113-128 a sweep point), one when
-    # it is given; the child takes about half of the whole, and the sweep's first times
+    # it is given; the worker takes about half of the whole, and the sweep's first times
     own = 1.5 if hi > lo else 1.0
     k = max(1, min(len(todo), int((len(todo) + own) / 2)))
-    worker = SweepWorker.start(spec.ocp, plan, spec.transcription, todo[:k])
-    return _Sweep(same, tuple(todo[k:]), worker)
+    there = tuple(todo[:k])
+    worker = Background(solve_task, [(spec.ocp, plan, spec.transcription)],
+                        [(i, (0, T)) for i, T in enumerate(there)])
+    return _Sweep(same, tuple(todo[k:]), there, worker)
 
 
 def _finish_sweep(spec: OCPProblemSpec, plan: EventSetup, nlp: Any, sweep: _Sweep,
                   progress: bool) -> dict[float, tuple[OCPSolution | NoSolutionError, str]]:
     """The sweep's solutions (or why there is none) and where each was solved (``"here"``,
-    ``"second process"``): this process's share, then the child's."""
+    ``"second process"``): this process's share, then the worker's (what it could not solve,
+    its process dead, is solved here)."""
     out: dict[float, tuple[OCPSolution | NoSolutionError, str]] = {}
 
     def take(rows: list[dict[str, Any]], where: str) -> None:
@@ -465,18 +482,17 @@ def _finish_sweep(spec: OCPProblemSpec, plan: EventSetup, nlp: Any, sweep: _Swee
     take(solve_points(spec.ocp, plan, spec.transcription, sweep.local, nlp=nlp), "here")
     if sweep.worker is not None:
         if progress:
-            n = len(sweep.worker.times)
+            n = len(sweep.there)
             print(f"  waiting for {n} sweep solve{'s' if n > 1 else ''} in a second process",
                   flush=True)
-        rows = sweep.worker.results()
-        if rows is None:  # the child failed: the same solves here
+        done = sweep.worker.results()
+        take([done[i] for i in sorted(done)], "second process")
+        missed = [T for i, T in enumerate(sweep.there) if i not in done]
+        if missed:  # the worker failed: the same solves here
             if progress:
-                print(f"  the second process failed ({sweep.worker.error}); solving here",
-                      flush=True)
-            take(solve_points(spec.ocp, plan, spec.transcription, sweep.worker.times, nlp=nlp),
-                 "here")
-        else:
-            take(rows, "second process")
+                print(f"  the second process failed ({sweep.worker.error}); solving "
+                      f"{len(missed)} here", flush=True)
+            take(solve_points(spec.ocp, plan, spec.transcription, missed, nlp=nlp), "here")
     return out
 
 

@@ -5,7 +5,7 @@ Parsing: :func:`parse_ocp_table` (``[ocp]`` of ``kind = "torque-ocp"``, ``[strat
 The strategies (:data:`EVENT_STRATEGIES`, registered with :mod:`hevopt.strategies` through
 :mod:`hevopt.kinds.ocp`) solve their OCP on each event's setup once per process (the memo
 :data:`_SOLVED`); a comparison's OCPs are solved before the strategies are built, half of them
-in a second process (:mod:`hevopt.sweep`).
+on a Dask worker process (:mod:`hevopt.kinds.ocp_sweep`).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from ..ocp import (
     solve_event_ocp,
 )
 from ..strategies import Strategy, StrategyKind, parse_feedback_gain
-from ..sweep import SweepWorker, sweep_workers
+from .ocp_sweep import solve_task, sweep_workers
 
 if TYPE_CHECKING:
     from ..problem import ProblemContext
@@ -194,9 +194,9 @@ def _strategy_solution(opts: OCPStrategyOptions, setup: EventSetup,
 
 def _prepare(items: Sequence[tuple[OCPStrategyOptions, EventSetup]]) -> dict[str, Any]:
     """Solve the OCPs that ``items`` will need (memoised by :func:`_strategy_solution`): on
-    two or more cores about half of them in a second process (:mod:`hevopt.sweep`) while
-    this one solves the rest. A failed solve is left for the strategy's build to report.
-    Returns which events' OCPs were solved where."""
+    two or more cores about half of them on a Dask worker process (:mod:`.ocp_sweep`) while
+    this one solves the rest. A failed solve (or one the worker could not finish) is left for
+    the strategy's build to solve and report. Returns which events' OCPs were solved where."""
     jobs: dict[Any, tuple[TorqueOCP, EventSetup, Transcription]] = {}
     for opts, setup in items:
         f = opts.feedback.resolve() if opts.feedback is not None else None
@@ -209,16 +209,19 @@ def _prepare(items: Sequence[tuple[OCPStrategyOptions, EventSetup]]) -> dict[str
                            "second_process_error": None}
     if not there:
         return out  # the builds solve them, one after the other
-    worker = SweepWorker.start_tasks([(*jobs[k], (jobs[k][0].crank_time_s[0],)) for k in there])
+    from ..study.execute import Background
+
+    worker = Background(solve_task, [jobs[k] for k in there],
+                        [(i, (i, jobs[k][0].crank_time_s[0])) for i, k in enumerate(there)])
     try:
         for k in keys[: len(keys) - len(there)]:
             try:
                 _SOLVED[k] = solve_event_ocp(*jobs[k])
             except NoSolutionError:
                 pass  # the build solves it again and reports it
-        for row in worker.results() or []:
+        for i, row in worker.results().items():
             if "solution" in row:
-                _SOLVED[there[row["task"]]] = row["solution"]
+                _SOLVED[there[i]] = row["solution"]
         out["second_process_error"] = worker.error
     finally:
         worker.stop()
