@@ -79,6 +79,7 @@ from ..requirements import RegionSpec, Requirements
 from ..robustbox import RobustSpec, VertexSpec, vehicle_leaves
 from ..tuning import OBJECTIVES
 from .tuning_records import (
+    ClosedLoopRecord,
     FixedGainRecord,
     InputMarginsRecord,
     LoopMarginsRecord,
@@ -589,8 +590,12 @@ def write_outputs(result: TuningResult, out: Path, *, figures: bool = True) -> l
 def summary(result: TuningResult) -> str:
     """A few lines for the terminal."""
     cl, ol, g = result.closed_loop, result.open_loop, result.gain
-    lines = [f"{result.problem.name}: gain-tuning ({result.method}), {result.status}; "
-             f"requirements {'met' if result.requirements_met else 'NOT met'}"]
+    rq = result.requirements
+    asked = (f"overshoot at most {100 * rq.max_overshoot:.3g} %, settling at most "
+             f"{rq.max_settling_time_s:.3g} s")
+    lines = [f"{result.problem.name}: gain-tuning ({result.method}), {result.status}; the "
+             f"closed-loop poles {'meet' if result.requirements_met else 'do NOT meet'} the "
+             f"requirements ({asked})"]
     if isinstance(g, FixedGainRecord):
         iv = g.feasible_interval
         where = (f"feasible f in [{iv[0]:.6g}, {iv[1]:.6g}]" if iv is not None
@@ -613,10 +618,7 @@ def summary(result: TuningResult) -> str:
             else f"least pole damping {cl.pole_damping_min:.4g}")
     lines.append(f"  closed-loop poles {ps}; {zeta}, settling {ts:.4g} s" if ts is not None
                  else f"  closed-loop poles {ps}; {zeta}")
-    sts = cl.step_settling_time_s
-    lines.append(f"  step of G_a: overshoot {cl.step_overshoot:.4g} (past the final value, "
-                 f"of the swing), settling {sts:.4g} s" if sts is not None else
-                 "  step of G_a: not settled in the simulated horizon")
+    lines.append(_step_line(cl, rq.max_overshoot))
     where = f"{cl.peak_hz:.4g} Hz" if cl.peak_hz is not None else "none left"
     op = f"{ol.peak_hz:.4g} Hz" if ol.peak_hz is not None else "none"
     lines.append(f"  peak open {op} -> closed {where}; attenuation {cl.attenuation_db:.2f} dB")
@@ -632,12 +634,33 @@ def summary(result: TuningResult) -> str:
     if result.chain_check is not None:
         cc = result.chain_check
         sm = cc.shuffle_mode
-        lines.append(f"  on the torsional chain: shuffle-mode damping {sm.min_damping:.3g}, "
-                     f"settling {sm.settling_time_s:.3g} s (regions "
-                     f"{'met' if sm.requirements_met else 'not met'}); all chain modes "
-                     f"{'met' if cc.requirements_met else 'not met'} (min damping "
-                     f"{cc.min_damping:.3g})")
+        lines.append(f"  on the torsional chain: the shuffle mode's damping {sm.min_damping:.3g}, "
+                     f"settling {sm.settling_time_s:.3g} s: "
+                     f"{'inside' if sm.requirements_met else 'OUTSIDE'} the regions")
+        if cc.requirements_met:
+            lines.append(f"  every chain mode inside the regions too (least damping "
+                         f"{cc.min_damping:.3g})")
+        else:
+            lines.append(f"  other chain modes stay outside them: the least damped has damping "
+                         f"{cc.min_damping:.3g} against the {rq.zeta_min:.3g} the regions ask "
+                         f"(a mode the relative-speed feedback does not reach)")
     return "\n".join(lines)
+
+
+def _step_line(cl: ClosedLoopRecord, bound: float) -> str:
+    """The measured steps beside the overshoot bound: the requirements are on the poles, and a
+    transfer with zeros (G_a) overshoots more than its poles' damping says."""
+    body, diff = cl.step.body, cl.step.differential
+
+    def pct(x: float) -> str:
+        return f"{100 * x:.3g} %"
+
+    rel = "<=" if body.overshoot <= bound else ">"
+    settle = ("not settled in the simulated horizon" if body.settling_time_s is None
+              else f"settling {body.settling_time_s:.3g} s")
+    return (f"  measured steps: the body's speed overshoots {pct(body.overshoot)} "
+            f"({rel} the {pct(bound)} bound), {settle}; the differential's (G_a, which has "
+            f"zeros) {pct(diff.overshoot)}")
 
 
 def _margins_line(m: LoopMarginsRecord | InputMarginsRecord) -> str:

@@ -69,7 +69,10 @@ returns the stage constraints and the gradient's the stage cost, so IPOPT's call
 derivative with its function's value cost one stage evaluation, not two. The plant's parameters are
 numeric constants in the stage functions (folded at build time); the cruise load, limits,
 weights, ignition schedule and time grid are NLP parameters, so a sweep over the cranking time
-or a limit re-solves without rebuilding.
+or a limit re-solves without rebuilding. Built with ``parametric=True`` the vehicle's numbers
+(the chain, the motor lags and limits, the ripple path) are NLP parameters too
+(:mod:`~hevopt.ocp.plantparams`), and :class:`OCPResolver` (:mod:`~hevopt.ocp.warm`) re-solves
+one such NLP for a study's many vehicles, each from the nominal solution and multipliers.
 
 Modules
     :mod:`~hevopt.ocp.problem` (the OCP, its weights, limits and transcription options),
@@ -79,9 +82,11 @@ Modules
     :mod:`~hevopt.ocp.solve` (warm start, polish, failure report, :class:`OCPSolution`),
     :mod:`~hevopt.ocp.phases` (the solver runs behind a result), :mod:`~hevopt.ocp.replay`
     (feedforward tables, the strategies' :class:`~hevopt.strategies.Strategy`),
-    :mod:`~hevopt.ocp.lookup` (the lookup-table files) and :mod:`~hevopt.ocp.verify` (the
-    CVODES re-simulation). Solver-independent layers beside them: :mod:`hevopt.stagenlp`,
-    :mod:`hevopt.lifted`, :mod:`hevopt.jitcache`; the ripple path is in
+    :mod:`~hevopt.ocp.lookup` (the lookup-table files), :mod:`~hevopt.ocp.verify` (the
+    CVODES re-simulation), :mod:`~hevopt.ocp.plantparams` (the vehicle's numbers as NLP
+    parameters) and :mod:`~hevopt.ocp.warm` (warm-started re-solves across vehicles).
+    Solver-independent layers beside them: :mod:`hevopt.stagenlp`, :mod:`hevopt.lifted`,
+    :mod:`hevopt.jitcache`; the ripple path is in
     :mod:`hevopt.ripplepath`. Problem-file parsing and the strategies ``ocp`` and
     ``ocp_feedback`` are in :mod:`hevopt.kinds.ocp_strategies`.
 """
@@ -107,10 +112,11 @@ from .problem import (
     with_limits,
 )
 from .replay import feedforward_table, ocp_feedback_strategy, ocp_strategy
-from .solve import OCPSolution, solve_event_ocp
+from .solve import OCPSolution, WarmStart, solve_event_ocp
 from .startcheck import check_start_limits
 from .transcription import EventNLP, NLPBounds, PhaseGrid, build_event_nlp
 from .verify import Resimulation, resimulate
+from .warm import OCPResolver
 
 __all__ = [
     "CASADI_OPENBLAS",
@@ -123,6 +129,7 @@ __all__ = [
     "EventNLP",
     "NLPBounds",
     "OCPLimits",
+    "OCPResolver",
     "OCPSolution",
     "OCPSolveError",
     "OCPWeights",
@@ -131,6 +138,7 @@ __all__ = [
     "RipplePath",
     "TorqueOCP",
     "Transcription",
+    "WarmStart",
     "build_event_nlp",
     "check_start_limits",
     "feedforward_table",

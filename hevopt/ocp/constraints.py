@@ -115,11 +115,16 @@ def path_constraints(u: ca.SX, rate: ca.SX, y: ca.SX, pgd: Mapping[str, ca.SX], 
     b1 = (1 / pl.eff[0] - pl.eff[0]) / 2 * _EL_SMOOTH_W
     b2 = (1 / pl.eff[1] - pl.eff[1]) / 2 * _EL_SMOOTH_W
     return ca.vertcat(
-        rate / ca.DM(pl.rate),
-        u * w_mg / (ca.DM(pl.P_max) * (1 - pgd["margin"])),
+        rate / _column(pl.rate),
+        u * w_mg / (_column(pl.P_max) * (1 - pgd["margin"])),
         (p_bat - 0.5 * (b1 + b2)) / pgd["P_bat"],
         (y[_Y["T_shaft"]] - pgd["T_road"]) / pgd["band"],
     )
+
+
+def _column(a: np.ndarray | ca.SX) -> ca.DM | ca.SX:
+    """A limit as a CasADi column: numbers folded, or the NLP's parameters."""
+    return a if isinstance(a, ca.SX) else ca.DM(a)
 
 
 def path_bounds(pl: _Plant, P_bat: float) -> tuple[np.ndarray, np.ndarray]:

@@ -12,25 +12,43 @@ transcription.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 
 from ..ripplepath import RipplePath
 from .constraints import _Y, _electrical_upper, _Plant
 
-__all__ = ["A_REF", "J_REF", "P_REF", "R_REF"]
+__all__ = ["A_REF", "J_REF", "P_REF", "R_REF", "SymbolicPath", "pole_terms"]
 
 A_REF, J_REF, R_REF, P_REF = 1.0, 10.0, 1.0e4, 1.0e4
 """Reference scales of the objective's terms (m/s^2, m/s^3, N m/s, W)."""
 
 
-def _path_gain(y: ca.SX, path: RipplePath) -> ca.SX:
+@dataclass(frozen=True)
+class SymbolicPath:
+    """A ripple path whose poles and residues are the NLP's parameters: ``terms`` holds
+    ``(Re p, Im p, Re r, Im r)`` per pole slot (a slot with a zero residue adds nothing)."""
+
+    orders: float
+    terms: tuple[tuple[ca.SX, ca.SX, ca.SX, ca.SX], ...]
+
+
+def pole_terms(path: RipplePath | SymbolicPath) -> list[tuple[Any, Any, Any, Any]]:
+    """``(Re p, Im p, Re r, Im r)`` of each pole of ``path`` (numbers or symbols)."""
+    if isinstance(path, SymbolicPath):
+        return list(path.terms)
+    return [(lam.real, lam.imag, r.real, r.imag)
+            for lam, r in zip(path.poles, path.residues, strict=True)]
+
+
+def _path_gain(y: ca.SX, path: RipplePath | SymbolicPath) -> ca.SX:
     """``|G(j n w_e)|`` ((m/s^2)/(N m)): the ripple path's gain at the firing frequency (``n``
     firings per crank revolution, the ripple's fundamental)."""
     w = path.orders * y[_Y["w_e"]]
     re = im = 0
-    for lam, r in zip(path.poles, path.residues, strict=True):
-        a, b, c, d = lam.real, lam.imag, r.real, r.imag
+    for a, b, c, d in pole_terms(path):
         den = a * a + (w - b) ** 2
         re = re + (-a * c + d * (w - b)) / den
         im = im + (-a * d - c * (w - b)) / den

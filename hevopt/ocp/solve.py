@@ -22,14 +22,27 @@ from ..numerics import cubic_ramp
 from ..plant import PLANT_OUTPUTS
 from ..strategies import Strategy
 from .phases import OCPSolveError, solve_phases, total_iterations
-from .problem import _PG, CONSTRAINTS, OCP_STATES, OCPLimits, TorqueOCP, Transcription
+from .problem import _PG, _XSCALE, CONSTRAINTS, OCP_STATES, OCPLimits, TorqueOCP, Transcription
 from .startcheck import check_start_limits
 from .transcription import EventNLP, NLPBounds, PhaseGrid, _interp_rows, build_event_nlp
 
 if TYPE_CHECKING:
     from ..simulate import EventSetup
 
-__all__ = ["SOLVER_SUCCESS", "OCPSolution", "solve_event_ocp"]
+__all__ = ["SOLVER_SUCCESS", "OCPSolution", "WarmStart", "solve_event_ocp"]
+
+
+@dataclass(frozen=True)
+class WarmStart:
+    """A first solve's primal and multipliers (scaled, as the NLP holds them), from which a
+    parametric NLP's solve for another vehicle starts (:mod:`hevopt.ocp.warm`).
+
+    ``n_var``, ``n_con`` and ``free`` say which NLP layout they belong to."""
+
+    v: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    free: bool
 
 
 @dataclass(frozen=True)
@@ -60,6 +73,8 @@ class OCPSolution:
         Plant outputs at the nodes (:data:`hevopt.plant.PLANT_OUTPUTS`) and ``P_battery``.
     stats
         Free-time solve, polish, warm start and the binding constraints.
+    start
+        The first solve's primal and multipliers (:class:`WarmStart`; not in the JSON form).
     """
 
     ocp: TorqueOCP
@@ -77,6 +92,7 @@ class OCPSolution:
     controls: Mapping[str, np.ndarray]
     outputs: Mapping[str, np.ndarray]
     stats: Mapping[str, Any] = field(default_factory=dict)
+    start: WarmStart | None = field(default=None, repr=False, compare=False)
 
     def to_dict(self) -> dict[str, Any]:
         """The solution's outcome as a result states it: ``status`` the
@@ -153,7 +169,8 @@ def _node_outputs(nlp: EventNLP, X: np.ndarray, U: np.ndarray, t: np.ndarray,
 
 
 def _solution(nlp: EventNLP, raw: Mapping[str, Any], grid: PhaseGrid, pg: np.ndarray,
-              total_solve: float, stats: dict[str, Any]) -> OCPSolution:
+              total_solve: float, stats: dict[str, Any], start: WarmStart | None = None
+              ) -> OCPSolution:
     X, U = nlp.unpack(raw["v"])
     T_c = float(X[0, 13])
     t = nlp.node_times(grid, T_c)
@@ -166,13 +183,14 @@ def _solution(nlp: EventNLP, raw: Mapping[str, Any], grid: PhaseGrid, pg: np.nda
         iterations=total_iterations(phases) if phases else raw["iterations"],
         build_time_s=nlp.build_time_s, solve_time_s=total_solve,
         solver=nlp.tr.solver, N=nlp.N, crank_time_s=T_c,
-        t_s=t, states=states, controls=controls, outputs=outs, stats=stats)
+        t_s=t, states=states, controls=controls, outputs=outs, stats=stats, start=start)
 
 
 def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
                     progress: bool = False, nlp: EventNLP | None = None,
                     limits: OCPLimits | None = None, crank_time_s: tuple[float, float] | None
-                    = None, warm: OCPSolution | None = None) -> OCPSolution:
+                    = None, warm: OCPSolution | None = None, start: WarmStart | None = None,
+                    resolve: int = 0) -> OCPSolution:
     """Solve the torque OCP of one event (warm start: the compensation strategy).
 
     Parameters
@@ -187,6 +205,11 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
         Override the OCP's limits or cranking-time bounds without rebuilding.
     warm
         A previous solution to start from instead of the compensation strategy.
+    start
+        The first solve's primal and multipliers of another vehicle's solution on the same
+        (parametric) NLP, :attr:`OCPSolution.start`: the first solve starts from them with
+        IPOPT's warm start (the initial state set to this setup's), with the options
+        ``resolve`` of :data:`hevopt.ocp.transcription._RESOLVE`.
 
     Raises
     ------
@@ -207,8 +230,11 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
     pg = nlp.global_params(lim)
     stats: dict[str, Any] = {"free_time": free, "blas_threads": nlp.blas_threads}
     t_start = time.perf_counter()
-    # warm start
-    xs, t_sim, u_sim = _warm_start(nlp, T_c0 if warm is None else warm.crank_time_s)
+    if start is not None and (start.free != free or start.v.size != nlp._stage_nlp.n_var):
+        raise ValueError("the warm start is of another NLP layout")
+    # warm start (the compensation strategy simulated, unless a solution is given)
+    if warm is None and start is None:
+        xs, t_sim, u_sim = _warm_start(nlp, T_c0)
     x0p = setup.x0
     u0 = x0p[-2:] if spec.delay_periods == 1 else None
 
@@ -242,7 +268,14 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
     grid = nlp.grid(T_c0, free)
     if not free:
         T_c0 = grid.T_c
-    v0 = guess(grid, T_c0)
+    lam0 = None
+    if start is None:
+        v0 = guess(grid, T_c0)
+    else:
+        v0 = start.v.copy()
+        v0[:13] = nlp.to_ocp_state(x0p, x0p[-2:], T_c0)[:13] / _XSCALE[:13]
+        lam0 = {"lam_x": start.lam_x, "lam_g": start.lam_g}
+        stats["resolve_from"] = "another vehicle's solution and multipliers"
     X0, _ = nlp.unpack(v0)
     th = theta_target(X0, grid.k_end)
     x0o = nlp.to_ocp_state(x0p, x0p[-2:], T_c0)
@@ -251,7 +284,9 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
     b = nlp.bounds(grid, crank, x0o, u0, th, lim)
     if free:
         b.lbx[13], b.ubx[13] = lo, hi
-    raw = nlp.solve(v0, b, grid, pg, progress=progress)
+    raw = nlp.solve(v0, b, grid, pg, progress=progress, lam=lam0,
+                    resolve=None if start is None else resolve)
+    first = WarmStart(v=raw["v"], lam_x=raw["lam_x"], lam_g=raw["lam_g"], free=free)
     stats["first_solve"] = {"status": raw["status"], "iterations": raw["iterations"],
                             "solve_time_s": raw["solve_time_s"], "objective": raw["f"]}
     if raw["status"] not in _OK:
@@ -289,14 +324,16 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
         grid, b = grid2, b2
     grid = grid.fixed()
     total = time.perf_counter() - t_start
-    stats["warm_start"] = "compensation strategy" if warm is None else "previous solution"
+    stats["warm_start"] = ("compensation strategy" if warm is None and start is None else
+                           "previous solution" if start is None else
+                           "another vehicle's solution")
     if nlp.plant.ripple_path is not None:
         stats["ripple_path"] = nlp.plant.ripple_path.to_dict()
     stats["phases"] = {"pre": grid.n_pre, "crank": grid.n_a, "post": grid.n_b}
     stats["wall_time_s"] = total
     stats["binding"] = nlp.constraint_report(raw["v"], b, grid, pg, float(grid.T_c))
     return _solution(nlp, raw, grid, pg, sum(s.get("solve_time_s", 0.0) for k, s in stats.items()
-                                             if k in ("first_solve", "polish")), stats)
+                                             if k in ("first_solve", "polish")), stats, first)
 
 
 def _fail(nlp: EventNLP, raw: Mapping[str, Any], bounds: NLPBounds,

@@ -10,6 +10,7 @@ NLP of :mod:`hevopt.stagenlp`, which derives and assembles the exact derivatives
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
@@ -23,6 +24,14 @@ from ..plant import DRIVELINE
 from ..stagenlp import Progress, StageNLP, single_thread_blas
 from .constraints import _plant_data, path_bounds, path_constraints
 from .objective import R_REF, _integrand, _residuals
+from .plantparams import (
+    PlantLayout,
+    check_parameters,
+    plant_layout,
+    plant_parameters,
+    structure,
+    symbolic_plant,
+)
 from .problem import (
     _PG,
     _PQ,
@@ -48,6 +57,22 @@ _WARM_START: dict[str, Any] = {"warm_start_init_point": "yes", "warm_start_bound
 crank-ocp.toml and the tests' small start: 1e-4 for the pushes and the first barrier
 parameter took 2 and 4 iterations; 1e-6 took 8 and 9; 1e-8 took 2 and 77 (the small start then
 left for another local optimum, as a start from the point alone does, 90 and 73)."""
+
+
+_RESOLVE: tuple[dict[str, Any], ...] = (
+    {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-4,
+     "warm_start_mult_bound_push": 1e-4, "mu_init": 1e-4, "max_iter": 25},
+    {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-3,
+     "warm_start_mult_bound_push": 1e-3, "mu_init": 1e-3, "max_iter": 25},
+)
+"""IPOPT's options for a start from another vehicle's solution and multipliers (a study's
+re-solve on a parametric NLP, :mod:`hevopt.ocp.warm`), tried in turn. Measured on
+crank-ocp.toml at N = 1000 (first solve's iterations): 1450 kg, k_Ds 7800 took 2 with 1e-4 for
+the pushes and the first barrier parameter, 46 with 1e-3, 42 with 1e-6, 28 with 1e-2;
+1650 kg, 8600 took 88 with 1e-4 and 5 with 1e-3. A start that needs more than ``max_iter``
+has left the nominal's neighbourhood: the next options, then the cold solve. (A continuation
+through a vehicle half-way, tried second instead, rescued fewer: 4 of 8 fleet-ocp.toml cars
+warm against 6.)"""
 
 
 def _collocation_coefficients(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -138,7 +163,7 @@ class EventNLP:
     """
 
     def __init__(self, ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
-                 lifted: bool = True) -> None:
+                 lifted: bool = True, parametric: bool = False) -> None:
         t0 = time.perf_counter()
         if setup.plant_config.is_vehicle:
             # the OCP is posed on the driveline plant (its states, its warm-start simulation);
@@ -147,6 +172,14 @@ class EventNLP:
         self.ocp, self.setup, self.tr = ocp, setup, tr
         spec = setup.spec
         self.plant = _plant_data(setup, ocp)
+        self.parametric = parametric
+        self.layout: PlantLayout | None = None
+        self.theta = np.zeros(0)
+        if parametric:
+            # the vehicle's numbers as parameters (hevopt.ocp.plantparams): one NLP per worker
+            self.layout = plant_layout(self.plant, setup.vehicle.engine.cylinders)
+            self.theta = plant_parameters(self.plant, setup.p, self.layout)
+            self.structure = structure(setup, self.plant)
         self.T_total = spec.pre_time_s + spec.duration_s
         N = tr.N if tr.N is not None else int(round(self.T_total / spec.control_period_s))
         self.N = N
@@ -158,7 +191,8 @@ class EventNLP:
         else:
             nv = nu + tr.degree * nx
         self.nv = nv
-        self._stage_nlp = StageNLP(nx, nv, len(_PG), len(_PQ), N, self._stage, self._term,
+        self._stage_nlp = StageNLP(nx, nv, len(_PG) + self.theta.size, len(_PQ), N,
+                                    self._stage, self._term,
                                     self.plant.engine, tr.hessian, tr.jit, lifted)
         opts = self._solver_options(progress=False)
         self.blas_threads = single_thread_blas()
@@ -166,14 +200,14 @@ class EventNLP:
         self.g_fun = self._stage_nlp.constraint_function
         self.build_time_s = time.perf_counter() - t0
         self._progress_solver: ca.Function | None = None
-        self._warm_solvers: dict[bool, ca.Function] = {}
+        self._warm_solvers: dict[tuple[bool, int | None], ca.Function] = {}
 
     # -- stage functions ----------------------------------------------------------------------
     def _unpack(self, z: ca.SX, pg: ca.SX, q: ca.SX
                 ) -> tuple[ca.SX, ca.SX, dict[str, ca.SX], ca.SX, ca.SX, ca.SX]:
         x = z[: self.nx] * _XSCALE
         u = z[self.nx: self.nx + 2] * _USCALE
-        pgd = {n: pg[i] for i, n in enumerate(_PG)}
+        pgd = {n: pg[i] for i, n in enumerate(_PG)}  # (the plant's numbers follow them)
         T_c = x[13]
         h = q[0] + q[1] * T_c
         t = q[2] + q[3] * T_c
@@ -187,10 +221,13 @@ class EventNLP:
         """One interval: ``(x_next, c, l, r)``; ``engine([theta_e, w_e, fired]) -> [T_eng,
         dT]`` is the plant's engine torque (or a :class:`~hevopt.lifted.Lifting` of it)."""
         pl = self.plant
+        rest = pl.rest
+        if self.layout is not None:
+            pl, rest = symbolic_plant(pl, pg[len(_PG):], self.layout)
 
         def f(xk: ca.SX, u: ca.SX, w: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
             e = engine(ca.vertcat(xk[0], xk[4], w[0]))
-            return (*pl.rest(xk, u, w, e[:2]), e)
+            return (*rest(xk, u, w, e[:2]), e)
 
         x, u, pgd, h, _, fired = self._unpack(z, pg, q)
         w = ca.vertcat(fired, pgd["T_road"])
@@ -263,7 +300,7 @@ class EventNLP:
         if self._progress_solver is None:
             if self.tr.solver == "ipopt":
                 cb = Progress("ocp_progress", self._stage_nlp.n_var, self._stage_nlp.n_con,
-                               len(_PG) + len(_PQ) * self.N)
+                               len(_PG) + self.theta.size + len(_PQ) * self.N)
                 self._callback = cb
                 opts = self._solver_options(progress=True)
                 opts["iteration_callback"] = cb
@@ -410,6 +447,36 @@ class EventNLP:
     def to_plant_state(self, X: np.ndarray) -> np.ndarray:
         return np.asarray(X)[..., :11] @ self.plant.to_plant.T
 
+    # -- another vehicle -----------------------------------------------------------------------
+    def for_setup(self, setup: EventSetup) -> EventNLP:
+        """This NLP for the same event on another vehicle: built solver shared, the vehicle's
+        numbers as parameter values (a parametric NLP only).
+
+        Raises
+        ------
+        ValueError
+            When the NLP is not parametric, or ``setup`` differs in what it folds in (the
+            engine, the gear ratios, the event's timing; see
+            :func:`hevopt.ocp.plantparams.structure`), or its ripple path has more poles than
+            the NLP's slots.
+        """
+        if self.layout is None:
+            raise ValueError("the NLP folds its vehicle in (built without parametric=True)")
+        if setup.plant_config.is_vehicle:
+            setup = replace(setup, plant_config=DRIVELINE)
+        pl = _plant_data(setup, self.ocp)
+        if structure(setup, pl) != self.structure:
+            raise ValueError("the vehicle differs from the NLP's in its engine, gear ratios or "
+                             "event timing (built into the NLP)")
+        theta = plant_parameters(pl, setup.p, self.layout)
+        err = check_parameters(pl, theta, self.layout)
+        if err > 1e-9:  # pragma: no cover - a guard on the quadratic form
+            raise ValueError(f"the plant's parameter form is off by {err:.1e}")
+        view = copy.copy(self)
+        view.setup, view.plant, view.theta = setup, pl, theta
+        view.build_time_s = 0.0
+        return view
+
     # -- solving -------------------------------------------------------------------------------
     def interpolate_multipliers(self, raw: Mapping[str, Any], t_from: np.ndarray,
                                 t_to: np.ndarray) -> dict[str, np.ndarray]:
@@ -423,29 +490,33 @@ class EventNLP:
         return {"lam_g": np.concatenate([G.ravel(), lg[N * nrk:]]),
                 "lam_x": np.concatenate([Xz.ravel(), lx[N * nz:]])}
 
-    def warm_solver(self, progress: bool = False) -> ca.Function:
-        """The IPOPT solver for a start from a solution and its multipliers."""
-        if progress not in self._warm_solvers:
+    def warm_solver(self, progress: bool = False, resolve: int | None = None) -> ca.Function:
+        """The IPOPT solver for a start from a solution and its multipliers: of this problem
+        on another grid (the polish, :data:`_WARM_START`), or of another vehicle with the
+        options ``_RESOLVE[resolve]`` (:data:`_RESOLVE`)."""
+        key = (progress, resolve)
+        if key not in self._warm_solvers:
             opts = self._solver_options(progress=progress)
-            opts["ipopt"].update(_WARM_START)
+            opts["ipopt"].update(_WARM_START if resolve is None else _RESOLVE[resolve])
             if progress:
                 self.progress_solver()  # makes the progress callback
                 opts["iteration_callback"] = self._callback
-            self._warm_solvers[progress] = self._stage_nlp.nlp("ipopt", opts)
-        return self._warm_solvers[progress]
+            self._warm_solvers[key] = self._stage_nlp.nlp("ipopt", opts)
+        return self._warm_solvers[key]
 
     def solve(self, v0: np.ndarray, bounds: NLPBounds, grid: PhaseGrid,
               pg: np.ndarray, *, progress: bool = False, lam: Mapping[str, np.ndarray] | None
-              = None) -> dict[str, Any]:
+              = None, resolve: int | None = None) -> dict[str, Any]:
         """Solve once; returns the raw solution, the solver's status and statistics.
 
         ``lam`` (``lam_x``, ``lam_g``): initial multipliers, from which (and ``v0``) IPOPT
-        starts as they are (:meth:`warm_solver`).
+        starts as they are (:meth:`warm_solver`; ``resolve``: they are another vehicle's, and
+        the index of the options in :data:`_RESOLVE`).
         """
         solver = self.progress_solver() if progress else self.solver
         if lam is not None and self.tr.solver == "ipopt":
-            solver = self.warm_solver(progress)
-        p = np.concatenate([pg, grid.Q.T.ravel()])
+            solver = self.warm_solver(progress, resolve)
+        p = np.concatenate([pg, self.theta, grid.Q.T.ravel()])
         args: dict[str, Any] = dict(x0=v0, p=p, **bounds.args())
         if lam is not None:
             args.update(lam_x0=lam["lam_x"], lam_g0=lam["lam_g"])
@@ -468,7 +539,7 @@ class EventNLP:
                           grid: PhaseGrid, pg: np.ndarray, T_c: float
                           ) -> list[dict[str, Any]]:
         """Constraints that are violated or at their limits at ``v``, worst first."""
-        p = np.concatenate([pg, grid.Q.T.ravel()])
+        p = np.concatenate([pg, self.theta, grid.Q.T.ravel()])
         g = np.array(self.g_fun(v, p)).ravel()
         N, nx, nc = self.N, self.nx, self._stage_nlp.nc
         t = self.node_times(grid, T_c)
@@ -510,11 +581,14 @@ class EventNLP:
 
 
 def build_event_nlp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
-                    lifted: bool = True) -> EventNLP:
+                    lifted: bool = True, parametric: bool = False) -> EventNLP:
     """Build the NLP of ``ocp`` on ``setup`` (nominal plant) with transcription ``tr``.
 
     ``lifted=False`` derives the stage Jacobian and Hessian by CasADi's AD straight through
     the engine torque instead of by the chain rule through it (:mod:`hevopt.lifted`): the same
     derivatives at about twice the cost, for comparisons.
+    ``parametric=True`` takes the vehicle's numbers as NLP parameters
+    (:mod:`hevopt.ocp.plantparams`), so that :meth:`EventNLP.for_setup` re-uses it for another
+    vehicle of the same structure.
     """
-    return EventNLP(ocp, setup, tr, lifted=lifted)
+    return EventNLP(ocp, setup, tr, lifted=lifted, parametric=parametric)

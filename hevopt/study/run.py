@@ -34,7 +34,7 @@ from ..strategies import FeedbackOptions, Strategy
 from .apply import apply_sample
 
 __all__ = ["EventContext", "SampledPlant", "StudyTask", "build_event_context", "metric_at",
-           "run_sample"]
+           "run_sample", "task_digest"]
 
 
 @dataclass(frozen=True)
@@ -162,6 +162,48 @@ def _sample_problem(task: StudyTask, base: dict[str, Any], vehicle: Any, index: 
                              name=f"{task.label}: sample {index}")
 
 
+def _warm_ocps(task: StudyTask, spec: Any, vehicle: VehicleParams,
+               options: Mapping[str, Any]) -> None:
+    """The OCPs of the ``ocp`` and ``ocp_feedback`` strategies designed on ``vehicle``,
+    re-solved from the nominal's on the worker's parametric NLP (one per event and OCP,
+    :class:`hevopt.ocp.warm.OCPResolver`) and handed to the strategies' memo, so that the
+    build finds them solved. One that fails is left to the build (which solves it cold and
+    reports it)."""
+    from ..kinds import ocp_strategies as os_
+    from ..ocp.warm import OCPResolver
+    from ..simulate import event_setup
+    from .execute import worker_context
+
+    ctx = task.nominal
+    assert ctx is not None
+    for name in spec.strategies:
+        opts = options.get(name)
+        if not isinstance(opts, os_.OCPStrategyOptions):
+            continue
+        f = opts.feedback.resolve() if opts.feedback is not None else None
+        for ev, es in spec.events.items():
+            setup = event_setup(es, vehicle)
+            key, ocp, tr = os_._strategy_job(opts, setup, f)
+            if key in os_._SOLVED or ev not in ctx.setups or tr.solver != "ipopt":
+                continue
+            nominal = ctx.setups[ev]
+            nkey = os_._strategy_job(opts, nominal, f)[0]  # one resolver per nominal OCP
+
+            def build(ocp: Any = ocp, tr: Any = tr, nominal: Any = nominal) -> Any:
+                try:
+                    return OCPResolver.build(ocp, nominal, tr)
+                except NoSolutionError:
+                    return None
+
+            resolver = worker_context(f"ocp-resolver:{task_digest(task)}:{nkey!r}", build)
+            if resolver is None or not resolver.serves(ocp, tr):
+                continue
+            try:
+                os_._SOLVED[key] = resolver.solve(setup)[0]
+            except NoSolutionError:
+                continue
+
+
 def _run_events(task: StudyTask, index: int, base: dict[str, Any], vdata: dict[str, Any],
                 plant: Mapping[str, float]) -> tuple[dict[str, Any], dict[str, str | None]]:
     from ..kinds.tuned_gain import resolve_tunings
@@ -181,6 +223,7 @@ def _run_events(task: StudyTask, index: int, base: dict[str, Any], vdata: dict[s
             options = dict(ctx.options)
         else:
             options = resolve_tunings(spec.strategy_options)
+        _warm_ocps(task, spec, designed_on, options)
         setups, built = _build(spec, designed_on, options, problem.file)
         events, names = tuple(spec.events), spec.strategies
     else:
@@ -220,12 +263,52 @@ def metric_at(doc: Any, path: str) -> Any:
     return node
 
 
+def _ocp_resolver(task: StudyTask) -> Any:
+    """The torque-OCP base's NLP built with the vehicle's numbers as parameters and solved on
+    the nominal vehicle (:class:`hevopt.ocp.warm.OCPResolver`); ``None`` when the nominal has
+    no solution (each sample is then solved cold)."""
+    from dataclasses import replace
+
+    from ..kinds.tuned_gain import resolve_tunings
+    from ..ocp.warm import OCPResolver
+    from ..simulate import event_setup
+
+    problem = _sample_problem(task, dict(task.base_data), dict(task.vehicle_data), 0)
+    spec = problem.spec
+    spec = replace(spec, strategy_options=resolve_tunings(spec.strategy_options))
+    ocp = replace(spec, ocp=spec.planned_ocp()).ocp
+    try:
+        return OCPResolver.build(ocp, event_setup(spec.event, problem.vehicle),
+                                 spec.transcription)
+    except NoSolutionError:
+        return None
+
+
+def task_digest(task: StudyTask) -> str:
+    """A digest of what a study's samples start from (the key of a worker's kept objects)."""
+    import hashlib
+    import json
+
+    text = json.dumps({"kind": task.kind, "base_file": str(task.base_file),
+                       "base": task.base_data, "vehicle": task.vehicle_data}, sort_keys=True,
+                      default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def _run_kind(task: StudyTask, index: int, base: dict[str, Any], vdata: dict[str, Any]
               ) -> dict[str, Any]:
     from ..problem import kind_module
 
     problem = _sample_problem(task, base, vdata, index)
-    result = kind_module(problem.kind).solve(problem)
+    if task.kind == "torque-ocp":
+        from .execute import worker_context
+
+        # one NLP a worker, re-solved for each sample from the nominal solution
+        resolver = worker_context(f"ocp-resolver:{task_digest(task)}",
+                                  lambda: _ocp_resolver(task))
+        result = kind_module(problem.kind).solve(problem, resolver=resolver)
+    else:
+        result = kind_module(problem.kind).solve(problem)
     doc = result.to_dict()
     out = {}
     for path in task.metrics:
