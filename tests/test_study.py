@@ -378,3 +378,21 @@ def test_store_keeps_whole_records_and_refuses_another_study(tmp_path):
     assert fresh.records == {}
     fresh.remove()
     assert not folder.exists()
+
+
+def test_a_vehicle_mass_sample_moves_the_vehicle_plants_body_too():
+    """``vehicle.inertia.mass_kg`` on a vehicle with the vehicle plant's tables: the body takes
+    the payload (as the robustness study's mass_scale does), unless the study sets the body's
+    mass itself; the powertrain keeps its own."""
+    import tomllib
+
+    veh = tomllib.loads((PROBLEMS / "reference-vehicle.toml").read_text())
+    m0, body0 = veh["inertia"]["mass_kg"], veh["body"]["mass_kg"]
+    _, v, _ = apply_sample({}, veh, {"vehicle.inertia.mass_kg": m0 + 120.0})
+    assert v["inertia"]["mass_kg"] == m0 + 120.0
+    assert v["body"]["mass_kg"] == pytest.approx(body0 + 120.0)
+    assert v["powertrain"]["mass_kg"] == veh["powertrain"]["mass_kg"]
+    _, v, _ = apply_sample({}, veh, {"vehicle.inertia.mass_kg": m0 + 120.0,
+                                     "vehicle.body.mass_kg": 1000.0})
+    assert v["body"]["mass_kg"] == 1000.0
+    assert veh["body"]["mass_kg"] == body0  # the caller's tables are not changed

@@ -4,7 +4,9 @@ A key is a dotted path as the files spell it:
 
 ``vehicle.<table>.<key>``
     A number of the vehicle file: ``vehicle.inertia.mass_kg`` is ``mass_kg`` of its
-    ``[inertia]`` table; ``vehicle.compliance.k_Ds``, ``vehicle.engine.ivc_deg_abdc``.
+    ``[inertia]`` table (on a vehicle with the vehicle plant's tables the body's mass follows,
+    by the same amount, unless the study sets ``vehicle.body.mass_kg`` too);
+    ``vehicle.compliance.k_Ds``, ``vehicle.engine.ivc_deg_abdc``.
 ``<table>.<key>`` (or ``<key>``)
     A value of the base problem file: ``cruise.speed_kmh`` is ``speed_kmh`` of its
     ``[cruise]`` table; ``start.ramp_time_s``, ``start.profile`` (a choice or grid of strings).
@@ -171,4 +173,11 @@ def apply_sample(base: Mapping[str, Any], vehicle: Mapping[str, Any],
             _set(v, parts[1:], value)
         else:
             _set(b, parts, value)
+    body = v.get("body")
+    if ("vehicle.inertia.mass_kg" in values and "vehicle.body.mass_kg" not in values
+            and isinstance(body, dict) and _is_number(body.get("mass_kg"))):
+        # the vehicle plant's body carries the added or removed mass (payload), as the
+        # robustness study's mass_scale does; the powertrain and the wheels keep theirs
+        body["mass_kg"] = float(vehicle["body"]["mass_kg"]) + (
+            float(values["vehicle.inertia.mass_kg"]) - float(vehicle["inertia"]["mass_kg"]))
     return b, v, plant
