@@ -95,7 +95,9 @@ def test_refuses_to_overwrite_unless_forced(tmp_path, capsys):
     capsys.readouterr()
     assert main(["init", "gain-tuning", "--out", str(problem)]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "--force" in err and str(problem) in err
+    # one line naming the option and the file (a long path is shortened in the message)
+    assert err.count("\n") == 1 and "--force" in err and "'--out'" in err
+    assert str(problem)[:30] in err
     assert problem.read_text() == "# mine\n"
     assert main(["init", "gain-tuning", "--out", str(problem), "--force"]) == 0
     text = problem.read_text()
