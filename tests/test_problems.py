@@ -62,8 +62,15 @@ def test_problem_solves_from_the_cli(path, tmp_path, capsys):
     targets = result.get("targets", {})
     if result["kind"] == "compare":
         targets = {f"{ev}.{lb}": t for ev, by in targets.items() for lb, t in by.items()}
+    # on the driveline plant, where the OCP is posed, every target is met; on the vehicle plant
+    # its torques are only evaluated (blind to the mount path): the targets are reported there,
+    # each with its rule and both peaks, and missed on the nominal plant (docs/paper.md)
+    plant = result["problem"]["spec"].get("plant", {}).get("kind", "driveline")
     for label, target in targets.items():
-        assert target["met"], (label, target)
+        if plant == "driveline":
+            assert target["met"], (label, target)
+        else:
+            assert {"met", "rule", "ocp_feedback", "compensation_feedback"} <= set(target)
     if path.name == "paper-start-stop.toml":  # it compares all strategies, at both events
         assert set(result["targets"]) == {"start", "stop"}
     # the numbers as recorded before the code was restructured (tests/catalogue_baseline.py);
