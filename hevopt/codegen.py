@@ -25,7 +25,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from .errors import ProblemError
-from .gains import Estimator, Gains, Signal, load_gains
+from .gains import Actuation, Estimator, Gains, Signal, load_gains
 
 __all__ = ["API_FUNCTIONS", "MAX_PREFIX_LENGTH", "c_comment_text", "check_prefix", "export_c",
            "render_c"]
@@ -227,16 +227,7 @@ void {prefix}_saturate(double motor_nm[{nm}]);
     code = "\n".join(body)
     unused = [f"    (void){v};" for v, use in (("s", "s->"), ("y", "y[")) if use not in code]
     lines += [*unused, *body]
-    rc = act.ripple_compensation
-    lines += ["}", "",
-              f"void {prefix}_ripple_compensation(double dT_E_nm, double motor_nm[2])", "{",
-              f"    motor_nm[0] = ({_num(rc.k1)}) * dT_E_nm;",
-              f"    motor_nm[1] = ({_num(rc.k2)}) * dT_E_nm;", "}", "",
-              f"void {prefix}_saturate(double motor_nm[{nm}])", "{"]
-    for m, lim in enumerate(act.motor_torque_limits_nm[:nm]):
-        lines += [f"    if (motor_nm[{m}] > {_num(lim)}) motor_nm[{m}] = {_num(lim)};",
-                  f"    if (motor_nm[{m}] < -{_num(lim)}) motor_nm[{m}] = -{_num(lim)};"]
-    lines += ["}", ""]
+    lines += ["}", "", *_compensation_and_saturation(prefix, act, nm)]
     return header, "\n".join(lines)
 
 
@@ -418,18 +409,22 @@ void {prefix}_saturate(double motor_nm[{nm}]);
     code = "\n".join(ctrl + pred)
     unused = [f"    (void){name};" for name in ("c", "v") if not re.search(rf"\b{name}\[", code)]
     lines += [*body, *unused, *ctrl, *pred]
+    lines += ["}", "", *_compensation_and_saturation(prefix, act, nm)]
+    return header, "\n".join(lines)
+
+
+
+def _compensation_and_saturation(prefix: str, act: Actuation, nm: int) -> list[str]:
+    """The ripple compensation of Eqs. (19)-(20) and the saturation, as every export has them."""
     rc = act.ripple_compensation
-    lines += ["}", "",
-              f"void {prefix}_ripple_compensation(double dT_E_nm, double motor_nm[2])", "{",
-              f"    motor_nm[0] = ({_num(rc.k1)}) * dT_E_nm;",
-              f"    motor_nm[1] = ({_num(rc.k2)}) * dT_E_nm;", "}", "",
-              f"void {prefix}_saturate(double motor_nm[{nm}])", "{"]
+    lines = [f"void {prefix}_ripple_compensation(double dT_E_nm, double motor_nm[2])", "{",
+             f"    motor_nm[0] = ({_num(rc.k1)}) * dT_E_nm;",
+             f"    motor_nm[1] = ({_num(rc.k2)}) * dT_E_nm;", "}", "",
+             f"void {prefix}_saturate(double motor_nm[{nm}])", "{"]
     for m, lim in enumerate(act.motor_torque_limits_nm[:nm]):
         lines += [f"    if (motor_nm[{m}] > {_num(lim)}) motor_nm[{m}] = {_num(lim)};",
                   f"    if (motor_nm[{m}] < -{_num(lim)}) motor_nm[{m}] = -{_num(lim)};"]
-    lines += ["}", ""]
-    return header, "\n".join(lines)
-
+    return [*lines, "}", ""]
 
 def export_c(gains_path: str | Path, out: str | Path, *, prefix: str = "hevopt_ctrl") -> list[Path]:
     """Validate a gains file and write ``<prefix>.h`` and ``<prefix>.c`` into ``out``.
