@@ -396,3 +396,31 @@ def test_a_vehicle_mass_sample_moves_the_vehicle_plants_body_too():
                                      "vehicle.body.mass_kg": 1000.0})
     assert v["body"]["mass_kg"] == 1000.0
     assert veh["body"]["mass_kg"] == body0  # the caller's tables are not changed
+
+
+def test_samples_run_on_the_plant_and_sensors_the_base_names(tmp_path):
+    """A study runs each sample as the CLI runs its base: paper-start-stop.toml is on the vehicle
+    plant, so a sample at the nominal numbers gives the vehicle plant's peak (and its paths),
+    not the torsional chain's."""
+    import hevopt
+    from hevopt.plant import PlantConfig
+    from hevopt.simulate import EventSpec, event_setup, run_event
+    from hevopt.strategies import Strategy
+
+    assert load_problem(BASE).spec.plant.is_vehicle
+    p = _study(tmp_path, 'events = ["start"]\nstrategies = ["uncontrolled"]\n'
+                         'metrics = ["peak_abs_accel", "peak_abs_accel_mounts"]\n'
+                         '[[parameter]]\nkey = "plant.ripple_scale"\ndistribution = "grid"\n'
+                         'values = [1.0]\n')
+    out = tmp_path / "out"
+    assert main(["solve", str(p), "--out", str(out), "--workers", "0", "--quiet"]) == 0
+    stats = json.loads((out / "result.json").read_text())["study"]["stats"]["start"]
+    got = stats["uncontrolled"]
+    base = load_problem(BASE)
+    want = run_event(event_setup(base.spec.events["start"], hevopt.reference_vehicle(),
+                                 base.spec.plant), Strategy("uncontrolled")).metrics
+    driveline = run_event(event_setup(EventSpec("start"), hevopt.reference_vehicle(),
+                                      PlantConfig()), Strategy("uncontrolled")).metrics
+    assert got["peak_abs_accel"]["p50"] == pytest.approx(want.peak_abs_accel, rel=1e-12)
+    assert got["peak_abs_accel_mounts"]["p50"] == pytest.approx(want.peak_abs_accel_mounts)
+    assert abs(want.peak_abs_accel - driveline.peak_abs_accel) > 1e-3

@@ -29,6 +29,8 @@ from typing import Any
 
 from ..errors import NoSolutionError, ProblemError
 from ..params import VehicleParams, parse_vehicle
+from ..plant import DRIVELINE
+from ..sensors import IDEAL
 from ..simulate import PlantPerturbation
 from ..strategies import FeedbackOptions, Strategy
 from .apply import apply_sample
@@ -99,12 +101,19 @@ def _kinds(names: tuple[str, ...], file: Path) -> dict[str, Any]:
     return {n: strategy_kind(n, file) for n in names}
 
 
+def _setup(spec: Any, es: Any, vehicle: VehicleParams) -> Any:
+    """An event planned on ``vehicle`` on the plant and with the sensors the problem names, as
+    the CLI plans it."""
+    from ..simulate import event_setup
+
+    return event_setup(es, vehicle, getattr(spec, "plant", None) or DRIVELINE,
+                       getattr(spec, "sensors", None) or IDEAL)
+
+
 def _build(spec: Any, vehicle: VehicleParams, options: Mapping[str, Any], file: Path
            ) -> tuple[dict[str, Any], dict[str, dict[str, Strategy]]]:
     """Plan every event on ``vehicle`` and build every strategy (OCPs solved first)."""
-    from ..simulate import event_setup
-
-    setups = {ev: event_setup(es, vehicle) for ev, es in spec.events.items()}
+    setups = {ev: _setup(spec, es, vehicle) for ev, es in spec.events.items()}
     kinds = _kinds(spec.strategies, file)
     prepare: dict[Any, list[tuple[Any, Any]]] = {}
     for name, kind in kinds.items():
@@ -171,7 +180,6 @@ def _warm_ocps(task: StudyTask, spec: Any, vehicle: VehicleParams,
     reports it)."""
     from ..kinds import ocp_strategies as os_
     from ..ocp.warm import OCPResolver
-    from ..simulate import event_setup
     from .execute import worker_context
 
     ctx = task.nominal
@@ -182,7 +190,7 @@ def _warm_ocps(task: StudyTask, spec: Any, vehicle: VehicleParams,
             continue
         f = opts.feedback.resolve() if opts.feedback is not None else None
         for ev, es in spec.events.items():
-            setup = event_setup(es, vehicle)
+            setup = _setup(spec, es, vehicle)
             key, ocp, tr = os_._strategy_job(opts, setup, f)
             if key in os_._SOLVED or ev not in ctx.setups or tr.solver != "ipopt":
                 continue
