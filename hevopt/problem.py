@@ -52,6 +52,7 @@ KINDS: dict[str, str] = {
 KIND_STRATEGIES: dict[str, str] = {
     "ocp": "torque-ocp",
     "ocp_feedback": "torque-ocp",
+    "ocp_observer_feedback": "torque-ocp",
     "compensation_observer": "observer-design",
     "compensation_observer_feedback": "observer-design",
     "lmi_feedback": "observer-design",

@@ -190,3 +190,25 @@ def test_compare_with_observer_strategies_round_trips(tmp_path):
                                              "compensation_observer_feedback"}
     assert EventResult.from_json(data).to_json() == data
     assert "observer targets met on" in summary(r) and "cost of realism" in summary(r)
+
+
+@pytest.mark.slow  # solves a (small) torque OCP
+def test_ocp_observer_feedback_runs_the_plan_on_the_estimates():
+    """``ocp_observer_feedback``: the plan and loops of ``ocp_feedback``, the loops reading the
+    estimator; on the car's sensors it lands near ``ocp_feedback`` on the same sensors."""
+    import hevopt
+    from hevopt.problem import problem_from_dict
+
+    ocp = {"gain_f": 275.1, "transcription": {"N": 100, "rk4_steps": 2, "jit": False}}
+    data = {"kind": "compare", "vehicle": "reference-vehicle.toml", "events": ["start"],
+            "sensors": "default",
+            "strategies": ["ocp_feedback", "ocp_observer_feedback"],
+            "strategy": {"ocp_feedback": ocp, "ocp_observer_feedback": ocp}}
+    r = hevopt.solve(problem_from_dict(data, base_dir=PROBLEMS))
+    by = r.runs["start"]
+    assert not by["ocp_observer_feedback"].failed
+    plain, observed = (r.events["start"][s].peak_abs_accel
+                       for s in ("ocp_feedback", "ocp_observer_feedback"))
+    assert observed == pytest.approx(plain, rel=0.25) and observed != plain
+    st = r.strategies["ocp_observer_feedback"]
+    assert st.feedforward is not None and "estimated" in st.description

@@ -30,7 +30,7 @@ __all__ = ["LmiCheck", "ObserverTarget", "Realism", "lmi_check", "observer_targe
            "parse_event_sensors", "realism_runs", "summary_lines"]
 
 OBSERVER_STRATEGIES = ("compensation_observer", "compensation_observer_feedback",
-                       "lmi_feedback")
+                       "lmi_feedback", "ocp_observer_feedback")
 """The observer-based strategies the targets compare."""
 
 NOMINAL_LIMIT = 0.10

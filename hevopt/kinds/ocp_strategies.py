@@ -10,6 +10,7 @@ on a Dask worker process (:mod:`hevopt.kinds.ocp_sweep`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import OrderedDict
 from collections.abc import Mapping, Sequence
@@ -268,9 +269,24 @@ def _build_ocp_feedback(opts: OCPStrategyOptions, setup: EventSetup) -> Strategy
     return ocp_feedback_strategy(_strategy_solution(opts, setup, f), setup, f)
 
 
+def _build_ocp_observer_feedback(opts: OCPStrategyOptions, setup: EventSetup) -> Strategy:
+    """``ocp_feedback`` on the sensors: the same plan and loops, the loops reading the chain's
+    estimator and compensating the engine model plus the learnt ripple."""
+    from ..observer_strategies import observer_for
+
+    s = _build_ocp_feedback(opts, setup)
+    return dataclasses.replace(
+        s, name="ocp_observer_feedback", observer=observer_for(setup),
+        description=s.description + ", on the estimated speeds and crank angle, with the "
+                                    "learnt ripple")
+
+
 EVENT_STRATEGIES: dict[str, StrategyKind] = {
     "ocp": StrategyKind("ocp", _parse_ocp_strategy, _build_ocp,
                         "optimal motor torques (torque OCP) as feedforward", _prepare),
+    "ocp_observer_feedback": StrategyKind(
+        "ocp_observer_feedback", _parse_ocp_feedback_strategy, _build_ocp_observer_feedback,
+        "optimal motor torques + transfer-path feedback, on estimates", _prepare),
     "ocp_feedback": StrategyKind("ocp_feedback", _parse_ocp_feedback_strategy,
                                  _build_ocp_feedback,
                                  "optimal motor torques + transfer-path feedback", _prepare),
