@@ -39,6 +39,9 @@ same process was re-used)."""
 
 PLACEMENT = {"prepare", "sweep"}
 
+KEPT_S = {"crank_time_s", "free_crank_time_s"}
+"""Keys in seconds below a ``stats`` table that are results, not timings (a cranking time)."""
+
 OCP_PATH = re.compile(r"(^|\.)(ocp|ocp_feedback)(\.|$)")
 OCP_COMPARED = re.compile(r"(objective|peak_abs_accel)")
 
@@ -108,11 +111,19 @@ def _status_differences(baseline: dict[str, Any], got: dict[str, Any]) -> list[s
     """The old solver words of :data:`SOLVER_STATUS` against today's ``solver_status``, and
     today's ``status`` where the old word was a success."""
     out = []
-    for path, old in _leaves(strip(baseline)):
+    flat = dict(_leaves(strip(baseline)))
+    for path, old in flat.items():
         if not SOLVER_STATUS.match(path):
             continue
         where = path[: -len(".status")]
         new_word = got.get(f"{where}.solver_status")
+        if f"{where}.solver_status" in flat:  # recorded as results have them now: both words
+            want = flat[f"{where}.solver_status"]
+            if new_word != want:
+                out.append(f"{where}.solver_status: {new_word!r} against the baseline's {want!r}")
+            if got.get(path) != old:
+                out.append(f"{path}: {got.get(path)!r} against the baseline's {old!r}")
+            continue
         if old == "no solution":
             if got.get(path) != "no solution":
                 out.append(f"{path}: {got.get(path)!r} against the baseline's 'no solution'")
@@ -128,7 +139,8 @@ def strip(doc: Any, in_stats: bool = False) -> Any:
     """``doc`` without its volatile keys and absolute paths."""
     if isinstance(doc, dict):
         return {k: strip(v, k == "stats" or in_stats) for k, v in doc.items()
-                if not (VOLATILE.search(k) or (in_stats and (k.endswith("_s") or k in PLACEMENT)))}
+                if not (VOLATILE.search(k) or (in_stats and ((k.endswith("_s") and k not in KEPT_S)
+                                                            or k in PLACEMENT)))}
     if isinstance(doc, list):
         return [strip(v, in_stats) for v in doc]
     if isinstance(doc, str) and doc.startswith("/"):

@@ -65,7 +65,9 @@ def test_problem_solves_from_the_cli(path, tmp_path, capsys):
     # on the driveline plant, where the OCP is posed, every target is met; on the vehicle plant
     # its torques are only evaluated (blind to the mount path): the targets are reported there,
     # each with its rule and both peaks, and missed on the nominal plant (docs/paper.md)
-    plant = result["problem"]["spec"].get("plant", {}).get("kind", "driveline")
+    spec = result["problem"]["spec"]
+    plant = spec.get("plant") if isinstance(spec, dict) else None
+    plant = plant.get("kind", "driveline") if isinstance(plant, dict) else (plant or "driveline")
     for label, target in targets.items():
         if plant == "driveline":
             assert target["met"], (label, target)

@@ -117,19 +117,23 @@ def test_ocp_statuses_are_hevopts_words_with_the_solvers_beside(stem):
     old = catalogue_baseline.load(stem)
     r = OCPResult.from_json(_baseline(stem))
     assert r.status is Status.SOLVED
-    assert (r.ocp.status, r.ocp.solver_status) == (Status.SOLVED, old["ocp"]["status"])
+    def word(rec):  # the solver's word: solver_status where recorded so, else the old status
+        return rec.get("solver_status", rec["status"])
+
+    assert (r.ocp.status, r.ocp.solver_status) == (Status.SOLVED, word(old["ocp"]))
     for ph, was in zip(r.ocp.phases, old["ocp"]["phases"], strict=True):
-        assert ph.solver_status == was["status"] and ph.status is Status.SOLVED
+        assert ph.solver_status == word(was) and ph.status is Status.SOLVED
         for q, qw in zip(ph.points or (), was.get("points", ()), strict=True):
-            assert (q.status, q.solver_status) == (Status.SOLVED, qw["status"])
+            assert (q.status, q.solver_status) == (Status.SOLVED, word(qw))
     for row, was in zip(r.pareto, old["pareto"], strict=True):
-        assert (row.status, row.solver_status) == (Status.SOLVED, was["status"])
+        assert (row.status, row.solver_status) == (Status.SOLVED, word(was))
         assert row.solved and row.peak_abs_accel == was["peak_abs_accel"]
 
 
 def test_the_baseline_rule_compares_the_solvers_word():
-    """The old ``status`` of a torque-OCP baseline is compared with ``solver_status`` and the
-    new ``status`` must be ``solved`` where the old word was a success."""
+    """A torque-OCP baseline's solver words are compared: a changed ``solver_status`` or
+    ``status`` is a difference (as an old baseline's ``status`` word is compared with today's
+    ``solver_status``)."""
     base = catalogue_baseline.load("crank-ocp")
     good = _baseline("crank-ocp")
     assert catalogue_baseline.differences(base, good) == []
