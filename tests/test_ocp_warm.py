@@ -59,6 +59,7 @@ def _planned_peak(sol) -> float:
     return float(np.max(np.abs(sol.outputs["a_x"][sol.t_s[:-1] >= 0])))
 
 
+@pytest.mark.slow  # two solves at N = 150 (the fast tier keeps the NLP-sharing checks)
 def test_a_warm_resolve_is_the_answer_of_the_cars_own_nlp(robust_start):
     problem, ocp, setup, resolver = robust_start
     tr = problem.spec.transcription
