@@ -620,6 +620,7 @@ def test_a_sweep_point_below_the_free_time_plan_is_reported(tmp_path, capsys):
     assert note is None or note["crank_time_s"] >= 0.15
 
 
+@pytest.mark.slow  # an OCP solved through the CLI with its phases (about 11 s)
 def test_the_summary_and_result_count_the_iterations_of_every_phase(tmp_path, capsys,
                                                                    monkeypatch):
     """First solve, polish and sweep (its points here and in a second process) each with
