@@ -19,6 +19,7 @@ from __future__ import annotations
 import io
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
@@ -31,7 +32,7 @@ from .errors import NoSolutionError
 from .params import TwoMassParams, VehicleParams
 from .problem import Problem, load_problem
 
-__all__ = ["OcpPanel", "TuningPanel", "TuningSession", "TuningState"]
+__all__ = ["OcpPanel", "TuningPanel", "TuningSession", "TuningState", "blit_background", "blit_png"]
 
 _FREQ_HZ = np.geomspace(0.5, 40.0, 300)
 
@@ -361,7 +362,6 @@ class TuningPanel:
         self.redraw_times_s.append(time.perf_counter() - t0)
 
     def _draw_background(self) -> None:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
 
         ses = self.session
         c = self.controls
@@ -387,12 +387,7 @@ class TuningPanel:
             self.ax_event.set_xlim(t0e[0], t0e[-1])
             lim = 1.4 * max(float(np.max(np.abs(a0))), 1e-3)
             self.ax_event.set_ylim(-lim, lim)
-        for a in self._dynamic:
-            a.set_animated(True)
-        self._canvas = FigureCanvasAgg(self.fig)
-        self._canvas.draw()
-        self.fig.set_layout_engine("none")  # keep this layout: no re-layout on redraws
-        self._background = self._canvas.copy_from_bbox(self.fig.bbox)
+        self._canvas, self._background = blit_background(self.fig, self._dynamic)
 
     def _draw_data(self, s: TuningState) -> None:
         from .requirements import overshoot_to_damping
@@ -435,17 +430,7 @@ class TuningPanel:
             self.l_ev1.set_data(t1e, a1)
             self.t_event.set_text(f"peak |a_x| {np.max(np.abs(a1[t1e >= 0])):.2f} m/s^2 "
                                   f"(uncontrolled {np.max(np.abs(a0[t0e >= 0])):.2f})")
-        c = self._canvas
-        c.restore_region(self._background)
-        for a in self._dynamic:
-            a.axes.draw_artist(a)
-        from PIL import Image
-
-        w, h = c.get_width_height()
-        buf = io.BytesIO()
-        Image.frombuffer("RGBA", (w, h), c.buffer_rgba(), "raw", "RGBA", 0, 1).save(
-            buf, format="png", compress_level=1)
-        self.image.value = buf.getvalue()
+        self.image.value = blit_png(self._canvas, self._background, self._dynamic)
 
     def figure_data(self) -> dict[str, Any]:
         """What is drawn: the lines' data, by name (for tests and scripting)."""
@@ -589,3 +574,35 @@ class OcpPanel:
         if self.result is None:
             return {}
         return {n: run.metrics.peak_abs_accel for n, run in self.result.runs.items()}
+
+
+def blit_background(fig: Any, dynamic: Sequence[Any]) -> tuple[Any, Any]:
+    """Draw ``fig`` once without its ``dynamic`` artists and keep that picture: the canvas and
+    the background a redraw restores before it draws only the artists that changed."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    for a in dynamic:
+        a.set_animated(True)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    fig.set_layout_engine("none")  # keep this layout: no re-layout on redraws
+    return canvas, canvas.copy_from_bbox(fig.bbox)
+
+
+def blit_png(canvas: Any, background: Any, dynamic: Sequence[Any], *,
+             palette: bool = False) -> bytes:
+    """The background with the ``dynamic`` artists drawn on it, as PNG bytes (``palette``: a
+    256-colour palette image, a third of the encoding time of full colour at half the size,
+    for figures of a few dozen colours)."""
+    from PIL import Image
+
+    canvas.restore_region(background)
+    for a in dynamic:
+        a.axes.draw_artist(a)
+    w, h = canvas.get_width_height()
+    img = Image.frombuffer("RGBA", (w, h), canvas.buffer_rgba(), "raw", "RGBA", 0, 1)
+    if palette:
+        img = img.convert("RGB").quantize(256, method=Image.Quantize.FASTOCTREE)
+    buf = io.BytesIO()
+    img.save(buf, format="png", compress_level=1)
+    return buf.getvalue()

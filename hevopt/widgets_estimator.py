@@ -23,7 +23,6 @@ off (it is the costliest live piece). Redraw times: ``benchmarks/bench_widgets.p
 
 from __future__ import annotations
 
-import io
 import math
 import time
 from dataclasses import dataclass, replace
@@ -557,14 +556,9 @@ class EstimatorPanel:
         self.redraw_times_s.append(time.perf_counter() - t0)
 
     def _draw_background(self) -> None:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from .widgets import blit_background
 
-        for a in self._dynamic:
-            a.set_animated(True)
-        self._canvas = FigureCanvasAgg(self.fig)
-        self._canvas.draw()
-        self.fig.set_layout_engine("none")  # keep this layout: no re-layout on redraws
-        self._background = self._canvas.copy_from_bbox(self.fig.bbox)
+        self._canvas, self._background = blit_background(self.fig, self._dynamic)
 
     def _draw_data(self, s: EstimatorState) -> None:
         ses = self.session
@@ -607,20 +601,9 @@ class EstimatorPanel:
                 err = float(np.sqrt(np.mean((wh - w)[sel] ** 2)))
                 lines.append(f"w_d - w_b rms error (t >= 0): {err:.4f} rad/s")
             self.readout.value = "<br>".join(lines)
-        c = self._canvas
-        c.restore_region(self._background)
-        for a in self._dynamic:
-            a.axes.draw_artist(a)
-        from PIL import Image
+        from .widgets import blit_png
 
-        w_px, h_px = c.get_width_height()
-        buf = io.BytesIO()
-        # a 256-colour palette PNG: a third of the time of the full-colour encoding (the
-        # figure holds a few dozen colours and their anti-aliasing) at half the size
-        img = Image.frombuffer("RGBA", (w_px, h_px), c.buffer_rgba(), "raw", "RGBA", 0, 1)
-        img.convert("RGB").quantize(256, method=Image.Quantize.FASTOCTREE).save(
-            buf, format="png", compress_level=1)
-        self.image.value = buf.getvalue()
+        self.image.value = blit_png(self._canvas, self._background, self._dynamic, palette=True)
 
     def _set_loop(self, which: str, L: np.ndarray) -> None:
         self._loop_lines[f"nyq_{which}"].set_data(L.real, L.imag)
