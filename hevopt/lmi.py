@@ -433,15 +433,27 @@ def _solve(prob: Any, solver: str) -> str:
 
     import cvxpy as cp
 
-    try:
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-            # warm_start=False: re-using Clarabel's solver object after an "inaccurate" solve
-            # makes cvxpy's next call fail (seen with cvxpy 1.9 + Clarabel 0.11)
-            prob.solve(solver=solver, warm_start=False)
-    except cp.error.SolverError as exc:
-        return f"solver_error: {exc}"
-    return str(prob.status)
+    retries = _CLARABEL_RETRIES if solver == "CLARABEL" else ()
+    for options in ({}, *retries):
+        try:
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                # warm_start=False: re-using Clarabel's solver object after an "inaccurate"
+                # solve makes cvxpy's next call fail (seen with cvxpy 1.9 + Clarabel 0.11)
+                prob.solve(solver=solver, warm_start=False, **options)
+        except cp.error.SolverError as exc:
+            error = f"solver_error: {exc}"
+            continue
+        return str(prob.status)
+    return error
+
+
+_CLARABEL_RETRIES: tuple[dict[str, Any], ...] = (
+    {"equilibrate_max_iter": 50}, {"direct_solve_method": "faer"})
+"""Clarabel settings tried in turn when a solve stops with ``InsufficientProgress`` (a
+numerical stall near the optimum; on some CPUs the chain's regional LMIs of ``lmi-chain.toml``
+stall at a relative gap of 4e-6 with the defaults): more equilibration passes, then another
+direct solver of the KKT system. Any gain found is verified by eigenvalues afterwards."""
 
 
 def regional_state_feedback(models: Sequence[RelativeModel], regions: Sequence[RegionSpec],

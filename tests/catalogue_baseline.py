@@ -42,6 +42,14 @@ PLACEMENT = {"prepare", "sweep"}
 KEPT_S = {"crank_time_s", "free_crank_time_s"}
 """Keys in seconds below a ``stats`` table that are results, not timings (a cranking time)."""
 
+LMI_RTOL = 2e-2
+"""An LMI gain is the solution of a semidefinite program that is flat near its optimum: Clarabel
+reaches it to its tolerance along a path that depends on the CPU's floating point (on one
+machine the chain's LMIs stall and are solved again with other settings, see
+``hevopt.lmi._CLARABEL_RETRIES``). Across machines the gain bound moved by 1e-4 relative, the
+poles by 7e-4 and the regions' worst margin by 0.9 %: an LMI result's numbers are compared to
+2 %; its verdicts (booleans, statuses) exactly."""
+
 OCP_PATH = re.compile(r"(^|\.)(ocp|ocp_feedback)(\.|$)")
 OCP_COMPARED = re.compile(r"(objective|peak_abs_accel)")
 
@@ -55,6 +63,10 @@ RENAMED: dict[str, tuple[tuple[str, str], ...]] = {
 
 REWORDED = {"chain_check.note"}
 """Free-text notes whose wording was changed on purpose (they named another vehicle's modes)."""
+
+REWORDED_RULE = re.compile(r"^targets(_observer)?\.[^.]+(\.[^.]+)?\.rule$")
+"""A target's rule in words: the limits are now the problem file's ``[targets]``, and the rule
+names their numbers (the verdict, ``met``, is still compared)."""
 
 SOLVER_STATUS = re.compile(r"^(ocp|ocp\.phases\[\d+\](\.points\[\d+\])?|pareto\[\d+\]|gain\.nlp)"
                            r"\.status$")
@@ -148,6 +160,21 @@ def strip(doc: Any, in_stats: bool = False) -> Any:
     return doc
 
 
+def _pole_sets(doc: Any, key: str = "") -> Any:
+    """``doc`` with every list of poles (``[re, im]`` pairs under a key naming poles) in one
+    order: eigenvalues come out of LAPACK in an order that differs between CPUs, and a set of
+    poles is the same set in any order."""
+    if isinstance(doc, dict):
+        return {k: _pole_sets(v, k) for k, v in doc.items()}
+    if isinstance(doc, list):
+        if "poles" in key and doc and all(
+                isinstance(p, list) and len(p) == 2 and all(isinstance(x, int | float) for x in p)
+                for p in doc):
+            return sorted(doc, key=lambda p: (round(p[0], 6), round(p[1], 6)))
+        return [_pole_sets(v, key) for v in doc]
+    return doc
+
+
 def _leaves(doc: Any, path: str = "") -> Iterator[tuple[str, Any]]:
     if isinstance(doc, dict):
         for k, v in doc.items():
@@ -172,12 +199,14 @@ def _close(a: Any, b: Any, rtol: float) -> bool:
 def differences(baseline: dict[str, Any], new: dict[str, Any]) -> list[str]:
     """What differs between a recorded result and a new one (empty: the same)."""
     ocp_kind = baseline.get("kind") == "torque-ocp"
+    lmi_kind = baseline.get("method") == "lmi"
     renames = RENAMED.get(str(baseline.get("method")), ())
-    got = dict(_leaves(strip(new)))
+    got = dict(_leaves(_pole_sets(strip(new))))
     out = _status_differences(baseline, got)
-    for path, want in _leaves(strip(baseline)):
+    for path, want in _leaves(_pole_sets(strip(baseline))):
         is_ocp = ocp_kind or bool(OCP_PATH.search(path))
         if (is_ocp and not OCP_COMPARED.search(path)) or path in REWORDED \
+                or REWORDED_RULE.match(path) \
                 or SOLVER_STATUS.match(path):
             continue
         key = path
@@ -185,7 +214,8 @@ def differences(baseline: dict[str, Any], new: dict[str, Any]) -> list[str]:
             key = re.sub(pattern, replacement, key)
         if key not in got:
             out.append(f"{path}: missing (baseline {want!r})")
-        elif not _close(want, got[key], OCP_RTOL if is_ocp else RTOL):
+        elif not _close(want, got[key],
+                        OCP_RTOL if is_ocp else LMI_RTOL if lmi_kind else RTOL):
             out.append(f"{path}: {got[key]!r} against the baseline's {want!r}")
     return out
 

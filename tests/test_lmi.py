@@ -183,3 +183,26 @@ def test_result_poles_that_disagree_with_the_eigenvalues_raise(monkeypatch):
     monkeypatch.setattr(lmi_mod, "regional_state_feedback", shifted)
     with pytest.raises(RuntimeError, match="disagree"):
         solve(load_problem(PROBLEMS / "lmi-two-mass.toml"))
+
+
+def test_a_stalled_clarabel_solve_is_tried_again_with_other_settings():
+    """Clarabel's InsufficientProgress (a stall near the optimum, CPU-dependent) reaches cvxpy
+    as a SolverError: the solve is repeated with the fallback settings, in turn."""
+    import cvxpy as cp
+
+    seen: list[dict] = []
+
+    class Stalls:
+        status = "optimal_inaccurate"
+
+        def solve(self, **kw):
+            seen.append(kw)
+            if len(seen) < 3:
+                raise cp.error.SolverError("Solver 'CLARABEL' failed.")
+
+    assert lmi_mod._solve(Stalls(), "CLARABEL") == "optimal_inaccurate"
+    assert [{k: v for k, v in kw.items() if k not in ("solver", "warm_start")} for kw in seen] \
+        == [{}, *lmi_mod._CLARABEL_RETRIES]
+    seen.clear()
+    Stalls.solve = lambda self, **kw: (_ for _ in ()).throw(cp.error.SolverError("no"))
+    assert lmi_mod._solve(Stalls(), "CLARABEL").startswith("solver_error")
