@@ -59,6 +59,16 @@ def _parser() -> argparse.ArgumentParser:
                         "and no name: vehicle.toml)")
     i.add_argument("--force", action="store_true", help="overwrite existing files")
 
+    k = sub.add_parser("keys", help="print the keys a problem file of a kind (or a vehicle file) "
+                                    "accepts: type, unit, default, allowed values",
+                       description="The key reference: every key of KIND's problem files, or of "
+                                   "every kind and the vehicle file without KIND.")
+    k.add_argument("kind", nargs="?", default=None, metavar="KIND",
+                   help="analysis, gain-tuning, event, compare, torque-ocp, study, observer-design "
+                        "or vehicle (default: all)")
+    k.add_argument("--markdown", action="store_true",
+                   help="print docs/reference.md (every kind) instead")
+
     v = sub.add_parser("validate", help="check a gains.json against its schema, or a problem file")
     v.add_argument("file", type=Path)
 
@@ -186,6 +196,25 @@ def _init(args: argparse.Namespace) -> int:
     return 0
 
 
+def _keys(args: argparse.Namespace) -> int:
+    from .keyref import KIND_NAMES
+    from .keyref.render import markdown, text
+
+    kinds = (*KIND_NAMES, "vehicle")
+    if args.kind is not None and args.kind not in kinds:
+        from .errors import ProblemError
+
+        raise ProblemError("", "KIND", args.kind, "one of " + ", ".join(kinds) + " is expected")
+    if args.markdown:
+        if args.kind is not None:
+            print("hevopt: error: --markdown prints every kind: give no KIND", file=sys.stderr)
+            return 2
+        sys.stdout.write(markdown())
+    else:
+        sys.stdout.write(text(args.kind))
+    return 0
+
+
 def _validate(args: argparse.Namespace) -> int:
     path: Path = args.file
     if path.suffix == ".toml":
@@ -221,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
     from .errors import HevoptError
 
     handlers = {"solve": _solve, "validate": _validate, "export": _export, "study": _study,
-                "init": _init}
+                "init": _init, "keys": _keys}
     try:
         return handlers[args.command](args)
     except HevoptError as exc:

@@ -24,14 +24,14 @@ import sys
 import tomllib
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, NamedTuple, TypeVar
 
 from .errors import Described, ProblemError
 
-__all__ = ["MAX_INPUT_BYTES", "MAX_LIST_LENGTH", "MAX_MAGNITUDE", "MAX_NESTING",
-           "MAX_STRING_CHARS", "MissingKeyError", "Table", "UnknownKeyError",
-           "parse_with_suggestions", "read_input_bytes", "read_input_text", "read_toml",
-           "recording_reads"]
+__all__ = ["GUARDED", "MAX_INPUT_BYTES", "MAX_LIST_LENGTH", "MAX_MAGNITUDE", "MAX_NESTING",
+           "MAX_STRING_CHARS", "REQUIRED", "GetterCall", "MissingKeyError", "Table",
+           "UnknownKeyError", "parse_with_suggestions", "read_input_bytes", "read_input_text",
+           "read_toml", "recording_getters", "recording_reads"]
 
 _MISSING = object()
 _T = TypeVar("_T")
@@ -232,6 +232,45 @@ class UnknownKeyError(ProblemError):
 _TABLES: contextvars.ContextVar[list[Table] | None] = contextvars.ContextVar("_TABLES",
                                                                              default=None)
 
+_GETTERS: contextvars.ContextVar[list[GetterCall] | None] = contextvars.ContextVar(
+    "_GETTERS", default=None)
+
+
+class GetterCall(NamedTuple):
+    """One getter call recorded by :func:`recording_getters`: ``table`` is the dotted prefix
+    with array indices as ``[]`` (``"locus[]"``), ``default`` the call's (:data:`REQUIRED` when
+    none), ``bounds`` the keyword limits it applied (``positive``, ``lo``, ``choices``, ...)."""
+
+    file: Path
+    table: str
+    name: str
+    getter: str
+    default: Any
+    bounds: dict[str, Any]
+
+
+REQUIRED: Any = _MISSING
+"""The ``default`` of a recorded getter call that gave none (the key is required)."""
+
+GUARDED: Any = object()
+"""The ``default`` of a recorded getter call that gave none after :meth:`Table.has` found the
+key (``if t.has(k): t.number(k)``: the key is optional, its default is the parser's)."""
+
+
+@contextlib.contextmanager
+def recording_getters() -> Iterator[list[GetterCall]]:
+    """Within the block, every getter call of every :class:`Table` (for the key reference's
+    check that each key a parser reads is declared with its type, default and bounds)."""
+    calls: list[GetterCall] = []
+    token = _GETTERS.set(calls)
+    try:
+        yield calls
+    finally:
+        _GETTERS.reset(token)
+
+
+_INDEX = re.compile(r"\[\d+\]")
+
 
 def parse_with_suggestions(data: dict[str, Any], parse: Callable[[dict[str, Any]], _T]) -> _T:
     """``parse(data)``, where a misspelt key is reported as unknown, with a suggestion, first.
@@ -341,16 +380,25 @@ class Table:
         The file it came from (for messages).
     prefix
         The dotted key of this table inside the file ("" at top level).
+    kind
+        The problem's kind (or ``"vehicle"``): a getter call that gives no default takes the
+        declared key's (:mod:`hevopt.keyref`; required when it is declared required or not
+        declared), one that gives no bounds the declared bounds. Sub-tables inherit it.
     """
 
-    def __init__(self, data: Any, file: str | Path, prefix: str = "") -> None:
+    def __init__(self, data: Any, file: str | Path, prefix: str = "", *,
+                 kind: str | None = None) -> None:
         self.file = Path(file)
         self.prefix = prefix
+        self.kind = kind
+        """The kind whose declared keys (:mod:`hevopt.keyref`) give a getter call without a
+        default or bounds its own (``"vehicle"`` for a vehicle file; ``None``: none)."""
         if not isinstance(data, dict):
             raise ProblemError(self.file, prefix or None, data, "a table is expected")
         self.data: dict[str, Any] = data
         self._seen: set[str] = set()
         self._absent: list[str] = []  # keys asked for and not there (for suggestions)
+        self._had: set[str] = set()  # keys has() found (a getter after it reads an optional key)
         tables = _TABLES.get()
         if tables is not None:
             tables.append(self)
@@ -358,11 +406,36 @@ class Table:
     def key(self, name: str) -> str:
         return f"{self.prefix}.{name}" if self.prefix else name
 
+    def sub(self, name: str) -> Table:
+        """The sub-table ``name``, an empty one when absent (each key then takes its default)."""
+        t = self.table(name, None)
+        return t if t is not None else Table({}, self.file, self.key(name), kind=self.kind)
+
+    def _declared(self, name: str, default: Any, given: dict[str, Any]) -> tuple[Any, dict]:
+        """``default`` and the bounds ``given``, or the declared key's where the call gives none."""
+        if self.kind is None or (default is not _MISSING and any(
+                v is not None and v is not False for v in given.values())):
+            return default, given
+        from .keyref import REQUIRED as DECLARED_REQUIRED
+        from .keyref import Varies, find
+
+        k = find(self.kind, _INDEX.sub("[]", self.prefix), name)
+        if k is None:
+            return default, given
+        if default is _MISSING and k.default is not DECLARED_REQUIRED and \
+                not isinstance(k.default, Varies):  # Varies: the parser gives it
+            default = k.default
+        if not any(v is not None and v is not False for v in given.values()):
+            declared = dict(k.bounds)
+            given = {g: declared.get(g, v) for g, v in given.items()}
+        return default, given
+
     def error(self, name: str, value: Any, allowed: str) -> ProblemError:
         return ProblemError(self.file, self.key(name), value, allowed)
 
     def has(self, name: str) -> bool:
         if name in self.data:
+            self._had.add(name)
             return True
         self._absent.append(name)  # looked for: a close key may be its misspelling
         return False
@@ -374,7 +447,21 @@ class Table:
             self._absent.append(name)
         return MissingKeyError(self, name, allowed)
 
+    def _record(self, getter: str, name: str, default: Any, **bounds: Any) -> None:
+        calls = _GETTERS.get()
+        if calls is not None:
+            given = {k: (tuple(v) if k == "choices" else v) for k, v in bounds.items()
+                     if v is not None and v is not False}
+            if default is _MISSING and name in self._had:
+                default = GUARDED
+            calls.append(GetterCall(self.file, _INDEX.sub("[]", self.prefix), name, getter,
+                                    default, given))
+
     def raw(self, name: str, default: Any = _MISSING) -> Any:
+        self._record("raw", name, default)
+        return self._raw(name, default)
+
+    def _raw(self, name: str, default: Any = _MISSING) -> Any:
         self._seen.add(name)
         if name not in self.data:
             self._absent.append(name)
@@ -395,7 +482,14 @@ class Table:
         nonzero: bool = False,
     ) -> float:
         """A finite real number (int or float, not bool), with optional bounds."""
-        v = self.raw(name, default)
+        default, b = self._declared(name, default, {
+            "positive": positive, "nonnegative": nonnegative, "lo": lo, "hi": hi,
+            "nonzero": nonzero})
+        positive, nonnegative, lo, hi, nonzero = (
+            b["positive"], b["nonnegative"], b["lo"], b["hi"], b["nonzero"])
+        self._record("number", name, default, positive=positive, nonnegative=nonnegative,
+                     lo=lo, hi=hi, nonzero=nonzero)
+        v = self._raw(name, default)
         if v is default and default is not _MISSING:
             return v
         if isinstance(v, bool) or not isinstance(v, int | float):
@@ -421,7 +515,10 @@ class Table:
     def integer(
         self, name: str, default: Any = _MISSING, *, lo: int | None = None, hi: int | None = None
     ) -> int:
-        v = self.raw(name, default)
+        default, b = self._declared(name, default, {"lo": lo, "hi": hi})
+        lo, hi = b["lo"], b["hi"]
+        self._record("integer", name, default, lo=lo, hi=hi)
+        v = self._raw(name, default)
         if v is default and default is not _MISSING:
             return v
         if isinstance(v, bool) or not isinstance(v, int):
@@ -438,7 +535,15 @@ class Table:
                max_length: int = MAX_STRING_CHARS) -> str:
         """A string of at most ``max_length`` characters, without NUL, optionally one of
         ``choices``."""
-        v = self.raw(name, default)
+        choices = None if choices is None else list(choices)  # once: it may be an iterator
+        default, b = self._declared(name, default, {
+            "choices": choices, "max_length": None if max_length == MAX_STRING_CHARS
+            else max_length})
+        choices = b["choices"]
+        max_length = MAX_STRING_CHARS if b["max_length"] is None else b["max_length"]
+        self._record("string", name, default, choices=choices,
+                     max_length=None if max_length == MAX_STRING_CHARS else max_length)
+        v = self._raw(name, default)
         if v is default and default is not _MISSING:
             return v
         self._check_string(name, v, v, max_length)
@@ -459,7 +564,8 @@ class Table:
 
     def path(self, name: str) -> str:
         """A required string naming an included file (see :func:`check_path`)."""
-        v = self.raw(name)
+        self._record("path", name, _MISSING)
+        v = self._raw(name)
         if not isinstance(v, str):
             raise self.error(name, v, "a file path (a string) is expected")
         return check_path(self.file, self.key(name), v)
@@ -472,7 +578,9 @@ class Table:
                              f"a list of at most {max_length} {what} is expected")
 
     def boolean(self, name: str, default: Any = _MISSING) -> bool:
-        v = self.raw(name, default)
+        default, _ = self._declared(name, default, {})
+        self._record("boolean", name, default)
+        v = self._raw(name, default)
         if v is default and default is not _MISSING:
             return v
         if not isinstance(v, bool):
@@ -484,7 +592,15 @@ class Table:
         positive: bool = False, max_length: int = MAX_LIST_LENGTH,
     ) -> tuple[float, ...]:
         """A list of at most ``max_length`` finite numbers of magnitude <= :data:`MAX_MAGNITUDE`."""
-        v = self.raw(name, default)
+        default, b = self._declared(name, default, {
+            "length": length, "min_length": min_length or None, "positive": positive,
+            "max_length": None if max_length == MAX_LIST_LENGTH else max_length})
+        length, min_length, positive = b["length"], b["min_length"] or 0, b["positive"]
+        max_length = MAX_LIST_LENGTH if b["max_length"] is None else b["max_length"]
+        self._record("numbers", name, default, length=length, min_length=min_length or None,
+                     positive=positive,
+                     max_length=None if max_length == MAX_LIST_LENGTH else max_length)
+        v = self._raw(name, default)
         if v is default and default is not _MISSING:
             return v
         self._check_list(name, v, "numbers", max_length)
@@ -508,7 +624,15 @@ class Table:
     def strings(self, name: str, default: Any = _MISSING, *, choices: Iterable[str] | None = None,
                 max_length: int = MAX_LIST_LENGTH) -> tuple[str, ...]:
         """A list of at most ``max_length`` strings (each as :meth:`string`)."""
-        v = self.raw(name, default)
+        choices = None if choices is None else list(choices)  # once: it may be an iterator
+        default, b = self._declared(name, default, {
+            "choices": choices, "max_length": None if max_length == MAX_LIST_LENGTH
+            else max_length})
+        choices = b["choices"]
+        max_length = MAX_LIST_LENGTH if b["max_length"] is None else b["max_length"]
+        self._record("strings", name, default, choices=choices,
+                     max_length=None if max_length == MAX_LIST_LENGTH else max_length)
+        v = self._raw(name, default)
         if v is default and default is not _MISSING:
             return v
         self._check_list(name, v, "strings", max_length)
@@ -525,20 +649,24 @@ class Table:
 
     def table(self, name: str, default: Any = _MISSING) -> Table | None:
         """A sub-table; ``None`` when absent and ``default=None``."""
-        v = self.raw(name, default)
+        default, _ = self._declared(name, default, {})
+        self._record("table", name, default)
+        v = self._raw(name, default)
         if v is default and default is not _MISSING:
             return v
-        return Table(v, self.file, self.key(name))
+        return Table(v, self.file, self.key(name), kind=self.kind)
 
     def tables(self, name: str) -> list[Table]:
         """An array of tables (``[[name]]``); empty when absent."""
-        v = self.raw(name, [])
+        self._record("tables", name, [])
+        v = self._raw(name, [])
         if not isinstance(v, list) or not all(isinstance(t, dict) for t in v):
             raise self.error(name, v, "an array of tables is expected")
         if len(v) > MAX_LIST_LENGTH:
             raise self.error(name, Described(f"<array of {len(v)} tables>"),
                              f"an array of at most {MAX_LIST_LENGTH} tables is expected")
-        return [Table(t, self.file, f"{self.key(name)}[{i}]") for i, t in enumerate(v)]
+        return [Table(t, self.file, f"{self.key(name)}[{i}]", kind=self.kind)
+                for i, t in enumerate(v)]
 
     def done(self) -> None:
         """Reject every key that no getter asked for, suggesting a close known key."""

@@ -282,6 +282,11 @@ _ESTIMATOR_SIGNALS = {
                  "positive in the engine's rotation"),
     "w_mg1": ("rad/s", "MG1 resolver's tracked speed", "positive in MG1's positive sense"),
     "w_mg2": ("rad/s", "MG2 resolver's tracked speed", "positive in MG2's positive sense"),
+    "acc_lp": ("m/s^2", "the accelerometer's low-pass output", "positive accelerating forward"),
+    "acc_bias": ("m/s^2", "the accelerometer's bias (a random walk)",
+                 "positive reading more than the acceleration"),
+    "a_x": ("m/s^2", "the body accelerometer's reading (low-passed)",
+            "positive accelerating forward"),
     "T_MG1_cmd": ("N m", "MG1 torque command in force over the period (total, corrections "
                          "included)", "positive in MG1's positive rotation sense"),
     "T_MG2_cmd": ("N m", "MG2 torque command in force over the period (total, corrections "
@@ -305,17 +310,19 @@ def estimator_gains(controller: Gains, problem: Problem, est: Any, sensors: Any,
     observer-design problem) for ``sensors`` (:class:`hevopt.sensors.SensorSet`), with the
     ripple estimator ``ripple`` (:class:`hevopt.estimation.ripple.RippleEstimator`) or none.
 
-    The estimator's measurements are :data:`~hevopt.estimation.chain.ESTIMATOR_MEASUREMENTS`
-    (the wheel speed from the ABS sensor, the crank angle from the tooth wheel), its known
-    inputs :data:`~hevopt.estimation.chain.ESTIMATOR_INPUTS`; ``to_controller`` gives each of
-    the controller's inputs from the estimate (:func:`hevopt.gainsest.controller_input_row`).
+    The estimator's measurements are its ``measurements``
+    (:data:`~hevopt.estimation.chain.ESTIMATOR_MEASUREMENTS`: the wheel speed from the ABS
+    sensor, the crank angle from the tooth wheel; the accelerometer after them when the
+    sensors have one), its known inputs :data:`~hevopt.estimation.chain.ESTIMATOR_INPUTS`;
+    ``to_controller`` gives each of the controller's inputs from the estimate
+    (:func:`hevopt.gainsest.controller_input_row`).
 
     Raises
     ------
     ValueError
         When a controller input is not one the estimator gives.
     """
-    from .estimation.chain import ESTIMATOR_INPUTS, ESTIMATOR_MEASUREMENTS, ESTIMATOR_STATES
+    from .estimation.chain import ESTIMATOR_INPUTS
     from .gains import ESTIMATOR_SCHEMA_VERSION, Estimator, EstimatorProblem, RippleLearning
     from .gainsest import controller_input_row
 
@@ -324,7 +331,7 @@ def estimator_gains(controller: Gains, problem: Problem, est: Any, sensors: Any,
 
     rows = []
     for s in controller.controller.inputs:
-        row = controller_input_row(s.name, ESTIMATOR_STATES, controller.actuation.eta)
+        row = controller_input_row(s.name, est.states, controller.actuation.eta)
         if row is None:
             raise ValueError(f"the chain estimator gives no controller input {s.name!r}")
         rows.append(row)
@@ -345,17 +352,17 @@ def estimator_gains(controller: Gains, problem: Problem, est: Any, sensors: Any,
              "the known inputs over the period that starts (stationary Kalman gain, dlqe)"),
         problem=EstimatorProblem(name=problem.name, file=problem.file.name, kind=problem.kind),
         sample_time_s=float(est.sample_time_s),
-        states=tuple(_est_signal(k) for k in ESTIMATOR_STATES),
+        states=tuple(_est_signal(k) for k in est.states),
         measurements=tuple(_est_signal(k, "crank angle from the 60-2 tooth wheel"
                                        if k == "theta_e" else
                                        "ABS wheel speed" if k == "w_w" else None)
-                           for k in ESTIMATOR_MEASUREMENTS),
+                           for k in est.measurements),
         inputs=tuple(_est_signal(k) for k in ESTIMATOR_INPUTS),
         sensors=_jsonable(sensors.to_dict()),
         measurement_variances=tuple(rec.measurement_variances),
         process_std=tuple(rec.process_std),
         Phi=mat(est.Phi), Gamma=mat(est.Gamma), C=mat(est.C), M=mat(est.M),
-        x0=tuple(0.0 for _ in ESTIMATOR_STATES), to_controller=mat(rows),
+        x0=tuple(0.0 for _ in est.states), to_controller=mat(rows),
         error_spectral_radius=float(rec.spectral_radius), ripple=learning)
     extra = [k for k in controller.generator.versions if k not in ("python", "hevopt")]
     generator = dataclasses.replace(controller.generator, versions=versions("control", *extra))

@@ -40,7 +40,6 @@ __all__ = [
     "Target",
     "event_goal",
     "event_metrics",
-    "ocp_targets",
     "sosfilt",
     "vdv",
     "wd_filter",
@@ -386,7 +385,7 @@ def event_metrics(t_s: np.ndarray, signals: Mapping[str, np.ndarray], *, event: 
 
 @dataclass(frozen=True)
 class Target(Record):
-    """One plant's optimal-control target for ``ocp_feedback`` (see :func:`ocp_targets`).
+    """One plant's target for ``ocp_feedback`` (see :mod:`hevopt.kinds.targets`).
 
     Attributes
     ----------
@@ -401,40 +400,7 @@ class Target(Record):
     """
 
     ocp_feedback: float
-    compensation_feedback: float
+    compensation_feedback: float | None
     rule: str
     met: bool
     failed_goal: tuple[str, ...] | None = omit_none()
-
-
-def ocp_targets(robustness: Mapping[str, Mapping[str, EventMetrics]],
-                failures: Mapping[str, Mapping[str, str | None]] | None = None
-                ) -> dict[str, Target]:
-    """The optimal-control targets for ``ocp_feedback`` against ``compensation_feedback`` on one event.
-
-    ``robustness``: metrics by strategy and plant label (``nominal`` among them). On the
-    nominal plant, peak |a_x| at most half of ``compensation_feedback``'s and at most
-    0.15 m/s^2; on every perturbed plant, no worse than ``compensation_feedback`` and at most
-    0.25 m/s^2. On a plant where ``ocp_feedback`` missed its event's goal (``failures``:
-    reason by strategy and plant label) the target is not met; ``failed_goal`` lists the
-    strategies that missed it there. Empty when either strategy is missing.
-    """
-    if "ocp_feedback" not in robustness or "compensation_feedback" not in robustness:
-        return {}
-    ref = robustness["compensation_feedback"]
-    failures = failures or {}
-    out: dict[str, Target] = {}
-    for label, m in robustness["ocp_feedback"].items():
-        pk, rp = m.peak_abs_accel, ref[label].peak_abs_accel
-        if label == "nominal":
-            ok = pk <= 0.5 * rp and pk <= 0.15
-            rule = "<= half of compensation_feedback and <= 0.15 m/s^2"
-        else:
-            ok = pk <= rp and pk <= 0.25
-            rule = "<= compensation_feedback and <= 0.25 m/s^2"
-        failed = tuple(n for n in ("ocp_feedback", "compensation_feedback")
-                       if failures.get(n, {}).get(label))
-        out[label] = Target(ocp_feedback=float(pk), compensation_feedback=float(rp), rule=rule,
-                            met=bool(ok) and "ocp_feedback" not in failed,
-                            failed_goal=failed or None)
-    return out

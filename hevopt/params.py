@@ -284,54 +284,54 @@ class TwoMassParams:
 
 
 # ---------------------------------------------------------------------------------------------
-# loading
+# loading: each key's default and bounds are its declaration's (hevopt.keyref.vehicle)
 
 def _gear_set(t: Table) -> GearSetParams:
     out = GearSetParams(
-        Z_R=t.number("Z_R", positive=True), Z_S1=t.number("Z_S1", positive=True),
-        Z_S2=t.number("Z_S2", positive=True), counter_gear=t.number("counter_gear", positive=True),
-        final_drive=t.number("final_drive", positive=True))
+        Z_R=t.number("Z_R"), Z_S1=t.number("Z_S1"),
+        Z_S2=t.number("Z_S2"), counter_gear=t.number("counter_gear"),
+        final_drive=t.number("final_drive"))
     t.done()
     return out
 
 
 def _inertia(t: Table) -> InertiaParams:
     names = ["J_S1", "J_S2", "J_R", "J_Rd", "J_PC", "J_e", "J_Ti", "mass_kg", "wheel_radius_m"]
-    out = InertiaParams(**{n: t.number(n, positive=True) for n in names})
+    out = InertiaParams(**{n: t.number(n) for n in names})
     t.done()
     return out
 
 
 def _compliance(t: Table) -> ComplianceParams:
     out = ComplianceParams(
-        k_Ti=t.number("k_Ti", positive=True), c_Ti=t.number("c_Ti", positive=True),
-        k_Ds=t.number("k_Ds", positive=True), c_Ds=t.number("c_Ds", positive=True),
-        k_Dp=t.number("k_Dp", positive=True), c_Dp=t.number("c_Dp", nonnegative=True))
+        k_Ti=t.number("k_Ti"), c_Ti=t.number("c_Ti"),
+        k_Ds=t.number("k_Ds"), c_Ds=t.number("c_Ds"),
+        k_Dp=t.number("k_Dp"), c_Dp=t.number("c_Dp"))
     t.done()
     return out
 
 
 def _engine(t: Table) -> EngineParams:
     out = EngineParams(
-        cylinders=t.integer("cylinders", lo=1, hi=16),
-        bore_m=t.number("bore_m", positive=True),
-        stroke_m=t.number("stroke_m", positive=True),
-        conrod_m=t.number("conrod_m", positive=True),
-        compression_ratio=t.number("compression_ratio", lo=1.5),
-        ivc_deg_abdc=t.number("ivc_deg_abdc", lo=0.0, hi=150.0),
-        intake_pressure_pa=t.number("intake_pressure_pa", positive=True),
-        polytropic_exponent=t.number("polytropic_exponent", lo=1.0, hi=1.67),
-        reciprocating_mass_kg=t.number("reciprocating_mass_kg", nonnegative=True),
-        friction_breakaway_nm=t.number("friction_breakaway_nm", nonnegative=True),
-        friction_coulomb_nm=t.number("friction_coulomb_nm", nonnegative=True),
-        friction_viscous_nms=t.number("friction_viscous_nms", nonnegative=True),
-        friction_stribeck_rad_s=t.number("friction_stribeck_rad_s", positive=True),
-        idle_speed_rad_s=t.number("idle_speed_rpm", positive=True) * RPM,
-        combustion_mean_nm=t.number("combustion_mean_nm", nonnegative=True),
-        firing_ripple_nm=t.number("firing_ripple_nm", nonnegative=True),
-        firing_peak_deg_atdc=t.number("firing_peak_deg_atdc", 30.0, lo=0.0, hi=90.0),
-        friction_smoothing_rad_s=t.number("friction_smoothing_rad_s", 0.5, positive=True),
-        idle_manifold_pressure_pa=t.number("idle_manifold_pressure_pa", None, positive=True),
+        cylinders=t.integer("cylinders"),
+        bore_m=t.number("bore_m"),
+        stroke_m=t.number("stroke_m"),
+        conrod_m=t.number("conrod_m"),
+        compression_ratio=t.number("compression_ratio"),
+        ivc_deg_abdc=t.number("ivc_deg_abdc"),
+        intake_pressure_pa=t.number("intake_pressure_pa"),
+        polytropic_exponent=t.number("polytropic_exponent"),
+        reciprocating_mass_kg=t.number("reciprocating_mass_kg"),
+        friction_breakaway_nm=t.number("friction_breakaway_nm"),
+        friction_coulomb_nm=t.number("friction_coulomb_nm"),
+        friction_viscous_nms=t.number("friction_viscous_nms"),
+        friction_stribeck_rad_s=t.number("friction_stribeck_rad_s"),
+        idle_speed_rad_s=t.number("idle_speed_rpm") * RPM,
+        combustion_mean_nm=t.number("combustion_mean_nm"),
+        firing_ripple_nm=t.number("firing_ripple_nm"),
+        firing_peak_deg_atdc=t.number("firing_peak_deg_atdc"),
+        friction_smoothing_rad_s=t.number("friction_smoothing_rad_s"),
+        idle_manifold_pressure_pa=t.number("idle_manifold_pressure_pa"),
     )
     if (out.idle_manifold_pressure_pa is not None
             and out.idle_manifold_pressure_pa > out.intake_pressure_pa):
@@ -346,12 +346,12 @@ def _engine(t: Table) -> EngineParams:
 
 def _motor(t: Table) -> MotorParams:
     out = MotorParams(
-        peak_torque_nm=t.number("peak_torque_nm", positive=True),
-        peak_power_w=t.number("peak_power_w", positive=True),
-        max_speed_rad_s=t.number("max_speed_rpm", positive=True) * RPM,
-        efficiency=t.number("efficiency", lo=0.01, hi=1.0),
-        torque_time_constant_s=t.number("torque_time_constant_s", positive=True),
-        torque_rate_limit_nm_s=t.number("torque_rate_limit_nm_s", positive=True),
+        peak_torque_nm=t.number("peak_torque_nm"),
+        peak_power_w=t.number("peak_power_w"),
+        max_speed_rad_s=t.number("max_speed_rpm") * RPM,
+        efficiency=t.number("efficiency"),
+        torque_time_constant_s=t.number("torque_time_constant_s"),
+        torque_rate_limit_nm_s=t.number("torque_rate_limit_nm_s"),
     )
     t.done()
     return out
@@ -364,7 +364,7 @@ def parse_vehicle(data: dict[str, Any], file: str | Path) -> VehicleParams:
 
 
 def _parse_vehicle(data: dict[str, Any], file: str | Path) -> VehicleParams:
-    t = Table(data, file)
+    t = Table(data, file, kind="vehicle")
     name = t.string("name", Path(file).stem)
     gs = t.table("gear_set")
     assert gs is not None
@@ -385,7 +385,7 @@ def _parse_vehicle(data: dict[str, Any], file: str | Path) -> VehicleParams:
 
 
 def _battery(t: Table) -> BatteryParams:
-    out = BatteryParams(power_limit_w=t.number("power_limit_w", positive=True))
+    out = BatteryParams(power_limit_w=t.number("power_limit_w"))
     t.done()
     return out
 

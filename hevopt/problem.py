@@ -275,6 +275,7 @@ def _parse_problem(data: dict[str, Any], file: Path, *,
                    default_name: str | None = None) -> Problem:
     t = Table(data, file)
     kind = t.string("kind", choices=KINDS)
+    t.kind = kind  # from here on, a getter without a default takes the declared one
     name = t.string("name", (default_name or kind) if from_dict else file.stem)
     from .outputs import output_slug
 

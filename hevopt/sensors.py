@@ -23,6 +23,13 @@ as every strategy did before sensors were modelled) or a set of models of produc
   acceleration plus a bias and white noise of the stated density, through a first-order
   low-pass of the stated bandwidth.
 
+What each sensor sees (:data:`SENSOR_INPUTS`, :mod:`hevopt.observed`): on the driveline plant
+the chain's crank angle, motor speeds, wheel speed and body acceleration; on the vehicle plant
+(``plant = "vehicle"``) the crank's angle and the motors' speeds relative to the housing (the
+tooth wheel and the resolvers sit on it), the wheel's spin relative to the body (the ABS sensor
+sits on the knuckle) and the body's fore-aft acceleration at its centre of gravity (the
+accelerometer's tilt with the body's pitch left out).
+
 Every sensor is sampled at the controller's sample instants; the controller's own delay
 (``delay_periods``) is the simulation's, as before. The noise is drawn once per run from a
 seeded generator (:func:`sensor_noise`), so a run is reproducible.
@@ -335,7 +342,8 @@ def with_perturbation(s: SensorSet, *, resolver_offset_rad: float = 0.0,
 
 SENSOR_INPUTS = ("theta_e", "w_mg1", "w_mg2", "w_w", "a_x")
 """What the sensors see of the plant at a sample: crank angle (rad, unwrapped), motor speeds
-(rad/s), wheel speed (rad/s), body acceleration (m/s^2)."""
+(rad/s), wheel speed (rad/s), body acceleration (m/s^2) (on the vehicle plant: relative to the
+housing, the wheel's relative to the body; the module docstring)."""
 
 SENSOR_NOISES = ("n_mg1", "n_mg2", "n_acc")
 """Per-sample noises: resolver angle noises (rad), accelerometer noise (m/s^2)."""

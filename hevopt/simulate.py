@@ -489,9 +489,6 @@ def event_setup(spec: EventSpec, vehicle: VehicleParams,
                 ) -> EventSetup:
     """Plan an event on the nominal vehicle (see :class:`EventSetup`), to be simulated on the
     plant ``plant_config`` names with the controller on ``sensors``."""
-    if plant_config.is_vehicle and not sensors.ideal:
-        raise ValueError("sensor models run on the driveline plant only (the vehicle plant has "
-                         "no wheel-speed state of its own yet)")
     t, w_ref, alpha, fired = _schedule(spec, vehicle)
     T_road = road_load_nm(spec, vehicle)
     T_L = T_road / vehicle.gear_set.eta
@@ -622,7 +619,7 @@ def _simulate(setup: EventSetup, strategy: Strategy, perturbation: PlantPerturba
         from .observed import observed_arrays
 
         log, z, extra, wall = observed_arrays(setup, strategy, perturbation,
-                                              perturbation.sensors(setup.sensors), args)
+                                              perturbation.sensors(setup.sensors), args, model)
         return log, z, _stats(setup, wall), extra
     sim = event_simulator(n, v.engine.cylinders, spec.substeps, spec.delay_periods,
                           setup.plant_config, model)

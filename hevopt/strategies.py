@@ -34,9 +34,10 @@ CasADi); :func:`register_strategy` adds one at run time (tests, notebooks).
 
 from __future__ import annotations
 
+import copy
 import importlib
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -55,6 +56,9 @@ __all__ = [
     "STRATEGY_MODULES",
     "FeedbackOptions",
     "FeedforwardTable",
+    "default_gain",
+    "default_gain_lines",
+    "default_gain_on",
     "known_strategies",
     "parse_feedback_gain",
     "Strategy",
@@ -171,6 +175,9 @@ class FeedbackOptions:
     gain_f: float | None
     source: str
     tuning: Path | None = None
+    problem: Any = field(default=None, compare=False, repr=False)
+    """The validated gain-tuning :class:`~hevopt.problem.Problem` of the default gain (no
+    ``[strategy.<name>]`` table: :func:`default_gain`), solved as ``tuning`` is."""
 
     def resolve(self) -> float:
         """f (N m s/rad).
@@ -192,7 +199,8 @@ _GAIN_KEYS = ("gain_f", "gains", "tuning")
 
 def parse_feedback_gain(t: Table | None, ctx: ProblemContext, name: str) -> FeedbackOptions:
     """One of ``gain_f = <N m s/rad>``, ``gains = "<gains.json>"`` or
-    ``tuning = "<gain-tuning problem>.toml"`` in ``[strategy.<name>]``.
+    ``tuning = "<gain-tuning problem>.toml"`` in ``[strategy.<name>]``; without the table
+    (``t`` ``None``), the default gain (:func:`default_gain`).
 
     Raises
     ------
@@ -201,10 +209,7 @@ def parse_feedback_gain(t: Table | None, ctx: ProblemContext, name: str) -> Feed
         tuning file is not a gain-tuning problem.
     """
     if t is None:
-        raise ProblemError(ctx.file, f"strategy.{name}", "<missing>",
-                           f"strategy '{name}' needs a feedback gain: give a table "
-                           f"[strategy.{name}] with gain_f = <N m s/rad>, "
-                           "gains = \"<gains.json>\" or tuning = \"<gain-tuning problem>\"")
+        return default_gain(ctx)
     given = [k for k in _GAIN_KEYS if t.has(k)]
     if len(given) != 1:
         key = given[1] if len(given) > 1 else "gain_f"
@@ -235,6 +240,43 @@ def parse_feedback_gain(t: Table | None, ctx: ProblemContext, name: str) -> Feed
     if f is None:
         raise t.error("gains", rel, "a gains file whose controller has a relative-speed gain f")
     return FeedbackOptions(gain_f=float(f), source=f"gains file {rel}")
+
+
+DEFAULT_GAIN_NAME = "default-gain-tuning"
+"""Names the default gain's tuning problem (:func:`default_gain`) in messages and results."""
+
+DEFAULT_GAIN_SOURCE = ("default gain tuning on this vehicle: root locus, least f with 5 % "
+                       "overshoot and 0.25 s settling, 1 ms with one period delay")
+"""Where a default gain comes from, as summaries and ``result.json`` say it."""
+
+
+def default_gain(ctx: ProblemContext) -> FeedbackOptions:
+    """The feedback gain of a strategy without its ``[strategy.<name>]`` table: the one a
+    gain-tuning problem with every default (:data:`hevopt.keyref.kinds.DEFAULT_GAIN_TUNING`:
+    method root-locus, objective min-gain, the requirements of
+    ``problems/paper-gain-tuning.toml``, 1 ms sampling with one period delay) finds on the
+    problem's vehicle. Validated now; the kind solves it with the ``tuning`` ones
+    (:func:`hevopt.kinds.tuned_gain.resolve_tunings`)."""
+    return default_gain_on(ctx.vehicle)
+
+
+def default_gain_on(vehicle: Any) -> FeedbackOptions:
+    """:func:`default_gain` for ``vehicle`` (:class:`hevopt.params.VehicleParams`; a study's
+    ``retune`` tunes it on each sample's vehicle)."""
+    from .keyref.kinds import DEFAULT_GAIN_TUNING
+    from .problem import problem_from_dict
+
+    problem = problem_from_dict(copy.deepcopy(DEFAULT_GAIN_TUNING), vehicle=vehicle,
+                                name=DEFAULT_GAIN_NAME)
+    return FeedbackOptions(gain_f=None, source=DEFAULT_GAIN_SOURCE, problem=problem)
+
+
+def default_gain_lines(strategies: Mapping[str, Any]) -> list[str]:
+    """Summary lines naming the strategies whose gain f is the default one (``strategies``:
+    name -> :class:`hevopt.kinds.event_records.StrategyRecord` or :class:`Strategy`)."""
+    return [f"  {name}: f = {s.feedback_gain:g} N m s/rad, the {DEFAULT_GAIN_SOURCE}"
+            for name, s in strategies.items()
+            if s.feedback_gain is not None and DEFAULT_GAIN_SOURCE in s.description]
 
 
 def _parse_comp_feedback(t: Table | None, ctx: ProblemContext) -> FeedbackOptions:

@@ -278,7 +278,7 @@ class EstimatorSession:
         """The estimator's inputs ``u`` and measurements ``y`` on the simulated start for a
         sensor set: the steps of :func:`~hevopt.estimation.verify.estimator_traces` after its
         simulation (the controller's engine torque follows the measured crank angle)."""
-        from .estimation.chain import ESTIMATOR_MEASUREMENTS
+        from .estimation.chain import ACCEL_MEASUREMENT, ESTIMATOR_MEASUREMENTS
         from .models.engine import engine_torque_numeric
         from .sensors import measure
 
@@ -301,7 +301,9 @@ class EstimatorSession:
         n = setup.t_s.size
         u = np.vstack([sig["T1_applied"], sig["T2_applied"], T_model,
                        np.full(n, setup.T_road_nm)])
-        return u, np.vstack([m[k] for k in ESTIMATOR_MEASUREMENTS])
+        # the accelerometer's reading last, as the estimator takes it when it has one
+        names = [*ESTIMATOR_MEASUREMENTS, *([ACCEL_MEASUREMENT] if ACCEL_MEASUREMENT in m else [])]
+        return u, np.vstack([m[k] for k in names])
 
     def _w_rel_estimate(self, sensors: Any, noise: Any) -> np.ndarray | None:
         """The estimated ``w_d - w_b`` (rad/s) on the simulated start, or ``None``."""
@@ -313,11 +315,13 @@ class EstimatorSession:
             return None
         setup, _ = self.plant_run()
         u, y = self.readings(sensors)
+        y = y[:len(est.measurements)]  # an accelerometer the estimator leaves out
         eta = self.vehicle.gear_set.eta
         row = np.zeros(est.Phi.shape[0])
         row[PLANT_STATES.index("w_r")] = 1.0 / eta
         row[PLANT_STATES.index("w_b")] = -1.0
-        x0 = np.concatenate([setup.x0, [0.0]])
+        x0 = np.zeros(est.Phi.shape[0])  # d_eng and the accelerometer's states start at 0
+        x0[:setup.x0.size] = setup.x0
         out = modal_output(est, x0, u, y, row)
         if out is None:  # error dynamics not safely diagonalisable: the plain recursion
             out = row @ run_chain_estimator(est, x0, u, y)

@@ -320,8 +320,8 @@ def _write(tmp_path, text):
 
 
 def test_a_strategy_without_its_gain_is_a_clear_error(tmp_path, capsys):
+    # its table without a gain (no table at all: the default gain, tests/test_keys.py)
     text = "\n".join(ln for ln in EVENT_TOML.splitlines() if not ln.startswith("gain_f"))
-    text = text.replace("[strategy.compensation_feedback]", "")
     status = main(["solve", str(_write(tmp_path, text)), "--out", str(tmp_path / "o"),
                    "--quiet"])
     err = capsys.readouterr().err

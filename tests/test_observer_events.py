@@ -12,7 +12,7 @@ import pytest
 
 from conftest import PROBLEMS
 from hevopt.errors import ProblemError
-from hevopt.kinds.event_observer import observer_targets
+from hevopt.kinds.targets import Limits, observer_targets
 from hevopt.problem import load_problem
 from hevopt.sensors import IDEAL, SensorSet
 
@@ -97,17 +97,20 @@ def test_observer_targets_apply_the_rules():
            "compensation_observer": {"nominal": _m(0.09), "k_b+20%": _m(0.17),
                                      "mass+15%": _m(0.1)},
            "lmi_feedback": {"nominal": _m(0.02), "k_b+20%": _m(0.19), "mass+15%": _m(0.01)}}
-    t = observer_targets(rob, {"lmi_feedback": {"mass+15%": "stalled"}})
+    lim = Limits(nominal_max_m_s2=0.10, perturbed_max_m_s2=0.20, perturbed_ratio_max=0.6)
+    t = observer_targets(lim, rob, {"lmi_feedback": {"mass+15%": "stalled"}})
     assert t["nominal"].met and t["nominal"].best_strategy == "lmi_feedback"
     assert t["nominal"].limit == 0.10
     # 0.6 x 0.3 = 0.18 is below 0.20: the best (0.17) meets it
     assert t["k_b+20%"].limit == pytest.approx(0.18) and t["k_b+20%"].met
     # a run that failed its goal does not count: the best is then 0.1 <= min(0.2, 0.3)
     assert t["mass+15%"].best_strategy == "compensation_observer" and t["mass+15%"].met
-    assert observer_targets({"compensation_feedback": rob["compensation_feedback"]}, {}) == {}
+    assert observer_targets(lim, {"compensation_feedback": rob["compensation_feedback"]},
+                            {}) == {}
+    assert observer_targets(None, rob, {}) == {}  # the file sets no target: none is checked
     rob["compensation_observer"]["nominal"] = _m(0.11)
     rob["lmi_feedback"]["nominal"] = _m(0.12)
-    assert not observer_targets(rob, {})["nominal"].met
+    assert not observer_targets(lim, rob, {})["nominal"].met
 
 
 # --- runs -----------------------------------------------------------------------------------
@@ -181,7 +184,8 @@ def test_compare_with_observer_strategies_round_trips(tmp_path):
 
     p = _compare(tmp_path, 'sensors = "default"\n' + SHORT
                  + "[robustness]\nripple_scale = [1.2]\n[strategy.compensation_observer_feedback]\n"
-                 "gain_f = 275.0\n",
+                 "gain_f = 275.0\n[targets.observer]\nnominal_max_m_s2 = 0.1\n"
+                 "perturbed_max_m_s2 = 0.2\n",
                  strategies='"compensation_feedback", "compensation_observer_feedback"')
     r = solve(load_problem(p))
     data = r.to_json()
@@ -189,7 +193,7 @@ def test_compare_with_observer_strategies_round_trips(tmp_path):
     assert set(data["realism"]["start"]) == {"compensation_feedback",
                                              "compensation_observer_feedback"}
     assert EventResult.from_json(data).to_json() == data
-    assert "observer targets met on" in summary(r) and "cost of realism" in summary(r)
+    assert "meets [targets.observer] on" in summary(r) and "cost of realism" in summary(r)
 
 
 @pytest.mark.slow  # solves a (small) torque OCP

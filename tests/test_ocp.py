@@ -544,6 +544,9 @@ jit = false
 
 [robustness]
 ripple_scale = [1.2]
+
+[targets.ocp_feedback]
+perturbed_ratio_max = 1.0
 """
 
 

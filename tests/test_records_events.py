@@ -106,7 +106,7 @@ def test_the_ocp_summary_reads_the_json_form():
     text = ocp_summary(r)
     assert "OCP: Solve_Succeeded" in text
     assert f"{r.ocp.iterations} iterations in all: first solve" in text
-    assert "Pareto sweep" in text and "targets met on:" in text
+    assert "Pareto sweep" in text and "meets [targets.ocp_feedback] on" in text
 
 
 # ---------------------------------------------------------------------------------------------

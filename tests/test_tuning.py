@@ -215,7 +215,7 @@ def test_cli_exit_3_when_infeasible(tmp_path):
 
 @pytest.mark.parametrize("body", [
     "[requirements]\nmax_overshoot = 1.5\nmax_settling_time_s = 0.25\n",
-    "[requirements]\nmax_overshoot = 0.05\n",
+    "[requirements]\nmax_overshoot = 0.05\nmax_settling_time_s = -0.25\n",  # (absent: 0.25)
     "[requirements]\nmax_overshoot = 0.05\nmax_settling_time_s = 0.25\nbogus = 1\n",
     'objective = "fastest"\n[requirements]\nmax_overshoot = 0.05\nmax_settling_time_s = 0.25\n',
     'method = "lmi"\nobjective = "max-margin"\n[requirements]\nmax_overshoot = 0.05\n'

@@ -228,3 +228,32 @@ def _no_estimator_checks(panel, reason):
     assert "not stable" in panel.status.value
     assert panel.compute_margins() == reason
     assert "not stable" in panel.margins_html.value
+
+
+def test_estimate_with_an_accelerometer_is_estimator_traces(session):
+    """With an accelerometer in the sensor set the filter takes its reading as a sixth
+    measurement (two more states): the panel's estimate follows it as verify's does."""
+    from dataclasses import replace
+
+    from hevopt.estimation.ripple import ripple_estimator
+    from hevopt.estimation.verify import estimator_traces
+    from hevopt.plant import PLANT_STATES
+    from hevopt.sensors import AccelerometerSpec
+    from hevopt.simulate import EventSpec, PlantPerturbation, event_setup
+    from hevopt.strategies import Strategy
+
+    sensors = replace(session.base_sensors, accelerometer=AccelerometerSpec(enabled=True))
+    noise = session.initial.noise()
+    est = session.design(sensors, noise)
+    assert len(est.measurements) == 6
+    w = session.w_rel_estimate(sensors, noise)
+    v = session.vehicle
+    ver = session.problem.spec.verification
+    setup = event_setup(EventSpec(ver["event"], control_period_s=session.sample_time_s), v)
+    tr = estimator_traces(setup, sensors, est,
+                          ripple_estimator(v.engine.cylinders, session.sample_time_s),
+                          Strategy("compensation", compensation=True),
+                          PlantPerturbation("r", ripple_scale=ver["ripple_scale"]))
+    xh = tr["xh"]
+    want = xh[PLANT_STATES.index("w_r")] / v.gear_set.eta - xh[PLANT_STATES.index("w_b")]
+    assert np.allclose(w, want, rtol=1e-7, atol=1e-9)

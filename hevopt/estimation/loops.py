@@ -70,13 +70,23 @@ def relative_state_gain(v: VehicleParams, K_rel: np.ndarray) -> np.ndarray:
     return K
 
 
-def _plant(v: VehicleParams, Ts: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _plant(v: VehicleParams, est: ChainEstimator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The loop's plant: the chain and the motors' lags (with an accelerometer, its low-pass
+    too, the estimator's own sampled row; its bias zero)."""
     from ..discrete import zoh
 
     A, B, C = estimator_continuous_model(v)
     n = len(PLANT_STATES)
-    Phi, Gam = zoh(A[:n, :n], B[:n, :2], Ts)
-    return Phi, Gam, C[:, :n]
+    Phi, Gam = zoh(A[:n, :n], B[:n, :2], est.sample_time_s)
+    if not est.has_accelerometer:
+        return Phi, Gam, C[:, :n]
+    i = est.states.index("acc_lp")
+    idx = [*range(n), i]
+    Phi2 = np.zeros((n + 1, n + 1))
+    Phi2[:n, :n] = Phi
+    Phi2[n] = est.Phi[i, idx]
+    Gam2 = np.vstack([Gam, est.Gamma[i, :2]])
+    return Phi2, Gam2, est.C[:, idx]
 
 
 def observer_loops(v: VehicleParams, est: ChainEstimator, K: np.ndarray
@@ -86,10 +96,12 @@ def observer_loops(v: VehicleParams, est: ChainEstimator, K: np.ndarray
     import control
 
     Ts = est.sample_time_s
-    Phi_p, Gam_p, C_p = _plant(v, Ts)
+    Phi_p, Gam_p, C_p = _plant(v, est)
     n_e = est.Phi.shape[0]
     IMC = np.eye(n_e) - est.M @ est.C
     Gu = est.Gamma[:, :2]
+    if K.shape[1] < n_e:  # a gain on the twelve states: zero on the accelerometer's
+        K = np.hstack([K, np.zeros((K.shape[0], n_e - K.shape[1]))])
     ctrl = control.ss(est.Phi @ IMC, np.hstack([est.Phi @ est.M, Gu]), K @ IMC,
                       np.hstack([K @ est.M, np.zeros((2, 2))]), Ts)
     plant = control.ss(Phi_p, Gam_p, np.vstack([C_p, np.zeros((2, Phi_p.shape[0]))]),

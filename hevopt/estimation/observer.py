@@ -35,7 +35,7 @@ class Observer:
         alone (at the estimated crank angle).
     state_gain
         ``K`` (2 x 12, motors x :data:`~hevopt.estimation.chain.ESTIMATOR_STATES`), or
-        ``None``.
+        ``None`` (with an accelerometer the gain is zero on its two states).
     full_state
         Read the plant's exact states instead of the estimates (the reference an estimator is
         measured against; no car can).
@@ -68,7 +68,9 @@ class Observer:
         """``Phi, Gamma, C, M, K`` column by column (CasADi's order), then the ripple
         estimator's ``q, r`` (N m^2), the washout's factor a sample, :attr:`chain_numbers`."""
         e = self.estimator
-        K = np.zeros((2, e.Phi.shape[0])) if self.state_gain is None else self.state_gain
+        K = np.zeros((2, e.Phi.shape[0]))  # zero on the accelerometer's states, if any
+        if self.state_gain is not None:
+            K[:, :self.state_gain.shape[1]] = self.state_gain
         q = r = 0.0
         if self.ripple is not None:
             q, r = self.ripple.coefficient_std_nm**2, self.ripple.observation_std_nm**2

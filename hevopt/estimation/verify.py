@@ -15,10 +15,12 @@ import numpy as np
 
 from ..plant import PLANT_STATES
 from ..sensors import SensorSet, measure
-from .chain import ESTIMATOR_MEASUREMENTS, ChainEstimator, run_chain_estimator
+from .chain import ESTIMATOR_STATES, ChainEstimator, run_chain_estimator
 from .ripple import RippleEstimator, regressor, run_ripple_estimator
 
 __all__ = ["estimator_traces", "verification_errors"]
+
+_D = ESTIMATOR_STATES.index("d_eng")
 
 
 def estimator_traces(setup: Any, sensors: SensorSet, est: ChainEstimator,
@@ -27,7 +29,8 @@ def estimator_traces(setup: Any, sensors: SensorSet, est: ChainEstimator,
     """Simulate ``setup`` (a :class:`hevopt.simulate.EventSetup`) under ``strategy`` on the
     perturbed plant and run the sensors and estimators over it. Returns the true states
     ``X`` ``(11, n)``, the signals by name, the measurements ``m_<name>``, the estimates
-    ``xh`` ``(12, n)``, the controller's engine torque ``T_model`` and the learnt correction
+    ``xh`` ``(12, n)`` (14 with an accelerometer, :attr:`ChainEstimator.states`), the
+    controller's engine torque ``T_model`` and the learnt correction
     ``d_ripple`` (N m)."""
     from ..models.engine import engine_torque_numeric
     from ..simulate import _sim_inputs, log_names, simulate_arrays
@@ -49,9 +52,9 @@ def estimator_traces(setup: Any, sensors: SensorSet, est: ChainEstimator,
     T_model = engine_torque_numeric(v.engine, m["theta_e"], m["w_e"], setup.fired)["T"]
     n = setup.t_s.size
     u = np.vstack([sig["T1_applied"], sig["T2_applied"], T_model, np.full(n, setup.T_road_nm)])
-    y = np.vstack([m[k] for k in ESTIMATOR_MEASUREMENTS])
+    y = np.vstack([m[k] for k in est.measurements])
     xh = run_chain_estimator(est, np.concatenate([setup.x0, [0.0]]), u, y)
-    coeff = run_ripple_estimator(rip, m["theta_e"], xh[-1])
+    coeff = run_ripple_estimator(rip, m["theta_e"], xh[_D])
     phi = np.array([regressor(rip.orders, th) for th in m["theta_e"]]).T
     d_rip = np.sum(phi * coeff, axis=0)
     out = {"X": X, "xh": xh, "T_model": T_model, "d_ripple": d_rip, "t_s": setup.t_s}
@@ -82,7 +85,7 @@ def verification_errors(tr: Mapping[str, np.ndarray], eta: float, learn_time_s: 
     ir, ib = PLANT_STATES.index("w_r"), PLANT_STATES.index("w_b")
     est = {"theta_e": xh[idx["theta_e"]], "w_e": xh[idx["w_e"]],
            "phi_Dp": xh[idx["phi_Dp"]], "w_w": xh[idx["w_w"]],
-           "w_rel": xh[ir] / eta - xh[ib], "d_eng": xh[-1]}
+           "w_rel": xh[ir] / eta - xh[ib], "d_eng": xh[_D]}
     estimated = {k: _rms((val - true[k])[sel]) for k, val in est.items()}
     late = t >= learn_time_s
     ripple = {"model": _rms(true["d_eng"][late]),

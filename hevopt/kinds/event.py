@@ -75,22 +75,22 @@ import numpy as np
 
 from ..config import Table
 from ..errors import NoSolutionError
-from ..metrics import METRIC_UNITS, EventMetrics, Target, ocp_targets, wd_filter
+from ..keyref.kinds import DEFAULT_STRATEGIES
+from ..metrics import METRIC_UNITS, EventMetrics, Target, wd_filter
 from ..perturb import parse_sensor_perturbations
 from ..plant import DRIVELINE, PlantConfig
 from ..problem import Problem, ProblemContext
 from ..records import ProblemRecord, Record, Status, attachment, omit_none
 from ..results import atomic_write
 from ..sensors import IDEAL, SensorSet
-from ..simulate import EVENTS, PROFILES, EventRun, EventSpec, PlantPerturbation
-from ..strategies import known_strategies, strategy_kind
+from ..simulate import EVENTS, EventRun, EventSpec, PlantPerturbation
+from ..strategies import default_gain_lines, known_strategies, strategy_kind
 from ..vehicle_analysis import parse_plant
 from .event_observer import (
     LmiCheck,
     ObserverTarget,
     Realism,
     lmi_check,
-    observer_targets,
     parse_event_sensors,
     realism_runs,
     summary_lines,
@@ -103,6 +103,7 @@ from .event_records import (
     StrategyRecord,
     TimeseriesRef,
 )
+from .targets import NO_TARGETS, TargetsSpec, observer_targets, ocp_feedback_targets, parse_targets
 from .tuned_gain import load_tunings, resolve_tunings
 
 __all__ = [
@@ -139,6 +140,8 @@ class EventProblemSpec:
         The paper's peak |a_x| (m/s^2) by event and strategy, and its source.
     sensors
         What the controller measures (:mod:`hevopt.kinds.event_observer`; ideal by default).
+    targets
+        The limits the file sets (:mod:`hevopt.kinds.targets`; none by default).
     """
 
     events: Mapping[str, EventSpec]
@@ -148,6 +151,7 @@ class EventProblemSpec:
     paper: Mapping[str, Any]
     plant: PlantConfig = DRIVELINE
     sensors: SensorSet = IDEAL
+    targets: TargetsSpec = NO_TARGETS
 
     def to_dict(self) -> dict[str, Any]:
         out = {"events": dict(self.events), "strategies": list(self.strategies),
@@ -157,23 +161,21 @@ class EventProblemSpec:
             out["plant"] = {"kind": self.plant.kind, "fixed": list(self.plant.fixed)}
         if not self.sensors.ideal:
             out["sensors"] = self.sensors.to_dict()
+        if self.targets.to_dict():
+            out["targets"] = self.targets.to_dict()
         return out
 
 
 def _event_spec(t: Table, name: str, cruise: dict[str, float], ctrl: dict[str, Any],
                 substeps: int) -> EventSpec:
-    d = EventSpec(name)  # each default with its source: hevopt.simulate.EventSpec
+    # defaults and bounds: the declared keys (hevopt.keyref.events.event_table), which are
+    # hevopt.simulate.EventSpec's, each with its source
     spec = EventSpec(
-        event=name,
-        ramp_time_s=t.number("ramp_time_s", d.ramp_time_s, positive=True),
-        profile=t.string("profile", d.profile, choices=PROFILES),
-        pre_time_s=t.number("pre_time_s", d.pre_time_s, nonnegative=True),
-        duration_s=t.number("duration_s", d.duration_s, positive=True),
-        fire_delay_s=t.number("fire_delay_s", d.fire_delay_s, nonnegative=True)
-        if name == "start" else 0.0,
-        fire_ramp_s=t.number("fire_ramp_s", d.fire_ramp_s, positive=True),
-        rest_crank_rad=math.radians(t.number("rest_crank_deg", math.degrees(d.rest_crank_rad),
-                                             lo=-720.0, hi=720.0)),
+        event=name, ramp_time_s=t.number("ramp_time_s"), profile=t.string("profile"),
+        pre_time_s=t.number("pre_time_s"), duration_s=t.number("duration_s"),
+        fire_delay_s=t.number("fire_delay_s") if name == "start" else 0.0,
+        fire_ramp_s=t.number("fire_ramp_s"),
+        rest_crank_rad=math.radians(t.number("rest_crank_deg")),
         substeps=substeps, **cruise, **ctrl)
     if spec.duration_s < spec.ramp_time_s:
         raise t.error("duration_s", spec.duration_s,
@@ -242,31 +244,24 @@ def _paper(t: Table | None) -> dict[str, Any]:
 
 def parse_settings(t: Table) -> tuple[dict[str, Any], dict[str, Any], int]:
     """The ``[cruise]``, ``[controller]`` and ``[simulation]`` tables of an event problem; each
-    key (and each table) may be left out for :class:`hevopt.simulate.EventSpec`'s default."""
-    d = EventSpec("start")
-    cr = t.table("cruise", None) or Table({}, t.file, t.key("cruise"))
-    cruise = dict(speed_m_s=cr.number("speed_kmh", d.speed_m_s / KMH, positive=True) * KMH,
-                  rolling_resistance=cr.number("rolling_resistance", d.rolling_resistance,
-                                               nonnegative=True),
-                  drag_area_m2=cr.number("drag_area_m2", d.drag_area_m2, nonnegative=True),
-                  air_density_kg_m3=cr.number("air_density_kg_m3", d.air_density_kg_m3,
-                                              positive=True))
+    key (and each table) may be left out for its declared default (:mod:`hevopt.keyref.events`,
+    :class:`hevopt.simulate.EventSpec`'s)."""
+    cr = t.sub("cruise")
+    cruise = dict(speed_m_s=cr.number("speed_kmh") * KMH,
+                  rolling_resistance=cr.number("rolling_resistance"),
+                  drag_area_m2=cr.number("drag_area_m2"),
+                  air_density_kg_m3=cr.number("air_density_kg_m3"))
     cr.done()
-    c = t.table("controller", None) or Table({}, t.file, t.key("controller"))
-    ctrl = dict(control_period_s=c.number("control_period_s", d.control_period_s, lo=1e-5,
-                                          hi=0.02),
-                delay_periods=c.integer("delay_periods", d.delay_periods, lo=0, hi=1),
-                speed_loop_hz=c.number("speed_loop_hz", d.speed_loop_hz, nonnegative=True,
-                                       hi=50.0),
-                speed_loop_damping=c.number("speed_loop_damping", d.speed_loop_damping,
-                                            positive=True),
-                lead_compensation=c.boolean("lead_compensation", d.lead_compensation))
+    c = t.sub("controller")
+    ctrl = dict(control_period_s=c.number("control_period_s"),
+                delay_periods=c.integer("delay_periods"),
+                speed_loop_hz=c.number("speed_loop_hz"),
+                speed_loop_damping=c.number("speed_loop_damping"),
+                lead_compensation=c.boolean("lead_compensation"))
     c.done()
-    sim = t.table("simulation", None)
-    substeps = 2
-    if sim is not None:
-        substeps = sim.integer("substeps", 2, lo=1, hi=64)
-        sim.done()
+    sim = t.sub("simulation")
+    substeps = sim.integer("substeps")
+    sim.done()
     return cruise, ctrl, substeps
 
 
@@ -280,7 +275,7 @@ def parse(t: Table, ctx: ProblemContext) -> EventProblemSpec:
             raise t.error("events", [], "at least one of 'start', 'stop' is expected")
         if len(set(events)) != len(events):
             raise t.error("events", list(events), "each event once")
-    names = t.strings("strategies")
+    names = t.strings("strategies", DEFAULT_STRATEGIES)
     if not names:
         raise t.error("strategies", [], "at least one strategy is expected")
     if len(set(names)) != len(names):
@@ -297,8 +292,7 @@ def parse(t: Table, ctx: ProblemContext) -> EventProblemSpec:
     cruise, ctrl, substeps = parse_settings(t)
     specs: dict[str, EventSpec] = {}
     for ev in events:
-        et = t.table(ev, None) or Table({}, t.file, t.key(ev))
-        specs[ev] = _event_spec(et, ev, cruise, ctrl, substeps)
+        specs[ev] = _event_spec(t.sub(ev), ev, cruise, ctrl, substeps)
     for other in EVENTS:
         if other not in events and t.has(other):
             raise t.error(other, t.raw(other), f"the problem does not simulate '{other}'")
@@ -318,7 +312,8 @@ def parse(t: Table, ctx: ProblemContext) -> EventProblemSpec:
     sensors = parse_event_sensors(t, plant == "vehicle")
     return EventProblemSpec(events=specs, strategies=tuple(names), strategy_options=options,
                             perturbations=perturbations, paper=paper,
-                            plant=PlantConfig(plant, tuple(fixed)), sensors=sensors)
+                            plant=PlantConfig(plant, tuple(fixed)), sensors=sensors,
+                            targets=parse_targets(t, tuple(names)))
 
 
 @dataclass(frozen=True)
@@ -339,8 +334,8 @@ class EventResult(Record):
     failed_runs
         How many runs missed their goal.
     targets
-        The optimal-control targets for ``ocp_feedback`` by event and plant
-        (:func:`hevopt.metrics.ocp_targets`; events without both strategies are left out).
+        ``ocp_feedback`` against the file's ``[targets.ocp_feedback]`` by event and plant
+        (:mod:`hevopt.kinds.targets`; empty when the file sets none).
     strategies
         What each strategy does.
     runs
@@ -379,7 +374,9 @@ class EventResult(Record):
         their goal (``failures``: reason by event, strategy and plant label); ``observer``:
         ``realism`` and ``lmi_check`` (:mod:`hevopt.kinds.event_observer`), when run."""
         paper = PaperRecord.of(problem.spec.paper)
-        t_obs = {ev: observer_targets(by, failures.get(ev, {})) for ev, by in robustness.items()}
+        tspec = problem.spec.targets
+        t_obs = {ev: observer_targets(tspec.observer, by, failures.get(ev, {}))
+                 for ev, by in robustness.items()}
 
         def failure(ev: str, name: str, label: str) -> str | None:
             return failures.get(ev, {}).get(name, {}).get(label)
@@ -388,7 +385,8 @@ class EventResult(Record):
             status=Status.FAILED if failure(ev, name, label) else Status.SIMULATED,
             reason=failure(ev, name, label)) for label in by_label}
             for name, by_label in by.items()} for ev, by in robustness.items()}
-        targets = {ev: ocp_targets(by, failures.get(ev, {})) for ev, by in robustness.items()}
+        targets = {ev: ocp_feedback_targets(tspec.ocp_feedback, by, failures.get(ev, {}))
+                   for ev, by in robustness.items()}
         strategies = {name: StrategyRecord.of(run.strategy)
                       for by in runs.values() for name, run in by.items()}
         return cls(
@@ -528,7 +526,8 @@ def solve(problem: Problem, *, progress: bool = False) -> EventResult:
     if "lmi_feedback" in spec.strategies:
         observer["lmi_check"] = lmi_check(
             setups, options["lmi_feedback"],
-            {ev: by["lmi_feedback"].metrics.peak_abs_accel for ev, by in runs.items()})
+            {ev: by["lmi_feedback"].metrics.peak_abs_accel for ev, by in runs.items()},
+            spec.targets.lmi_estimator_ratio_max)
     return EventResult.build(problem, runs, robustness, failures, stats, **observer)
 
 
@@ -609,6 +608,7 @@ def summary(result: EventResult) -> str:
              + ")"]
     lines += metrics_table(result)
     lines += _path_lines(result)
+    lines += default_gain_lines(result.strategies)
     labels: list[str] = []
     for by in result.robustness.values():
         for by_label in by.values():
@@ -637,8 +637,9 @@ def summary(result: EventResult) -> str:
     for ev, tg in result.targets.items():
         met = [lb for lb, v in tg.items() if v.met]
         missed = [lb for lb, v in tg.items() if not v.met]
-        lines.append(f"  {ev}: ocp_feedback targets met on: {', '.join(met) or 'none'}"
-                     + (f"; missed on: {', '.join(missed)}" if missed else ""))
+        lines.append(f"  {ev}: ocp_feedback meets [targets.ocp_feedback] on {len(met)} of "
+                     f"{len(tg)} plants" + (f"; it misses on {', '.join(missed)}"
+                                            if missed else ""))
     lines += summary_lines(result)
     return "\n".join(lines)
 

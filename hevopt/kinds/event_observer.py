@@ -8,9 +8,9 @@ Cost of realism. With sensors that are not ideal, every strategy runs once more 
 plant with ideal measurements (an observer-based one with its estimators designed for them):
 ``realism.<event>.<strategy>`` holds both peaks.
 
-Targets (``targets_observer.<event>.<plant>``), the best observer-based strategy's peak |a_x|
-on each plant against: 0.10 m/s^2 on the nominal plant; on a perturbed one, 0.20 m/s^2 and 0.6
-times ``compensation_feedback``'s peak on the same plant with the same sensors.
+Targets (``targets_observer.<event>.<plant>``): the best observer-based strategy's peak |a_x|
+on each plant against the limits the file's ``[targets.observer]`` sets
+(:mod:`hevopt.kinds.targets`).
 ``lmi_check.<event>``: ``lmi_feedback`` through the estimator within 25 % of the same gain on
 the plant's exact states (ideal measurements).
 """
@@ -22,21 +22,16 @@ from dataclasses import dataclass
 from typing import Any
 
 from ..config import Table
-from ..metrics import EventMetrics
-from ..records import Record
+from ..records import Record, omit_none
 from ..sensors import IDEAL, SensorSet, parse_sensors
 
-__all__ = ["LmiCheck", "ObserverTarget", "Realism", "lmi_check", "observer_targets",
-           "parse_event_sensors", "realism_runs", "summary_lines"]
+__all__ = ["LmiCheck", "ObserverTarget", "Realism", "lmi_check", "parse_event_sensors",
+           "realism_runs", "summary_lines"]
 
 OBSERVER_STRATEGIES = ("compensation_observer", "compensation_observer_feedback",
                        "lmi_feedback", "ocp_observer_feedback")
 """The observer-based strategies the targets compare."""
 
-NOMINAL_LIMIT = 0.10
-PERTURBED_LIMIT = 0.20
-RATIO_TO_COMP_FEEDBACK = 0.6
-LMI_TOLERANCE = 0.25
 
 
 @dataclass(frozen=True)
@@ -86,56 +81,25 @@ class LmiCheck(Record):
         The two nominal peaks |a_x| (m/s^2).
     ratio
         ``estimator / full_state``.
+    ratio_max
+        The file's ``[targets.lmi_feedback] estimator_ratio_max`` (left out when not set).
     met
-        ``ratio <= 1.25``.
+        ``ratio <= ratio_max`` (left out when no target is set).
     """
 
     estimator: float
     full_state: float
     ratio: float
-    met: bool
+    ratio_max: float | None = omit_none()
+    met: bool | None = omit_none()
 
 
 def parse_event_sensors(t: Table, vehicle_plant: bool) -> SensorSet:
-    """The problem's ``sensors`` key (absent: ideal)."""
+    """The problem's ``sensors`` key (absent: ideal), on either plant (``vehicle_plant``: the
+    sensors read the vehicle plant's own signals, :mod:`hevopt.observed`)."""
     if not t.has("sensors"):
         return IDEAL
-    s = parse_sensors(t.raw("sensors"), str(t.file), t.key("sensors"))
-    if vehicle_plant and not s.ideal:
-        raise t.error("sensors", t.raw("sensors"), "'ideal' on the vehicle plant (the sensor "
-                                                   "models run on the driveline plant)")
-    return s
-
-
-def observer_targets(robustness: Mapping[str, Mapping[str, EventMetrics]],
-                     failures: Mapping[str, Mapping[str, str]]
-                     ) -> dict[str, ObserverTarget]:
-    """The targets of one event by plant label (empty without an observer-based strategy)."""
-    present = [s for s in OBSERVER_STRATEGIES if s in robustness]
-    if not present:
-        return {}
-    labels = list(robustness[present[0]])
-    cf = robustness.get("compensation_feedback", {})
-    out: dict[str, ObserverTarget] = {}
-    for label in labels:
-        ok = [(robustness[s][label].peak_abs_accel, s) for s in present
-              if label in robustness[s] and label not in failures.get(s, {})]
-        best = min(ok) if ok else None
-        ref = cf[label].peak_abs_accel if label in cf else None
-        if label == "nominal":
-            limit, rule = NOMINAL_LIMIT, f"peak |a_x| <= {NOMINAL_LIMIT:g} m/s^2"
-        else:
-            limit = PERTURBED_LIMIT
-            rule = f"peak |a_x| <= {PERTURBED_LIMIT:g} m/s^2"
-            if ref is not None:
-                limit = min(limit, RATIO_TO_COMP_FEEDBACK * ref)
-                rule += (f" and <= {RATIO_TO_COMP_FEEDBACK:g} x compensation_feedback's "
-                         f"{ref:.4f} = {RATIO_TO_COMP_FEEDBACK * ref:.4f} m/s^2")
-        out[label] = ObserverTarget(
-            best_strategy=None if best is None else best[1],
-            peak_abs_accel=None if best is None else best[0], compensation_feedback=ref,
-            limit=limit, rule=rule, met=best is not None and best[0] <= limit)
-    return out
+    return parse_sensors(t.raw("sensors"), str(t.file), t.key("sensors"))
 
 
 def realism_runs(setups: Mapping[str, Any], kinds: Mapping[str, Any],
@@ -158,10 +122,11 @@ def realism_runs(setups: Mapping[str, Any], kinds: Mapping[str, Any],
     return out
 
 
-def lmi_check(setups: Mapping[str, Any], options: Any, peaks: Mapping[str, float]
-              ) -> dict[str, LmiCheck]:
+def lmi_check(setups: Mapping[str, Any], options: Any, peaks: Mapping[str, float],
+              ratio_max: float | None = None) -> dict[str, LmiCheck]:
     """``lmi_feedback``'s nominal peak (``peaks`` by event) against the same gain on the
-    plant's exact states with ideal measurements."""
+    plant's exact states with ideal measurements; ``ratio_max`` the file's target on their
+    ratio, if any."""
     from dataclasses import replace
 
     from ..observer_strategies import lmi_full_state
@@ -173,8 +138,8 @@ def lmi_check(setups: Mapping[str, Any], options: Any, peaks: Mapping[str, float
         full = run_event(ideal, lmi_full_state(options, ideal), NOMINAL).metrics.peak_abs_accel
         est = peaks[ev]
         ratio = est / full if full > 0 else float("inf")
-        out[ev] = LmiCheck(estimator=est, full_state=full, ratio=ratio,
-                           met=ratio <= 1.0 + LMI_TOLERANCE)
+        out[ev] = LmiCheck(estimator=est, full_state=full, ratio=ratio, ratio_max=ratio_max,
+                           met=None if ratio_max is None else ratio <= ratio_max)
     return out
 
 
@@ -188,14 +153,18 @@ def summary_lines(result: Any) -> list[str]:
                                                    for name, r in by.items()))
     for ev, tg in (result.targets_observer or {}).items():
         met = [lb for lb, v in tg.items() if v.met]
-        missed = [f"{lb} ({v.best_strategy} {_f(v.peak_abs_accel)} > {v.limit:.3f})"
-                  for lb, v in tg.items() if not v.met]
-        lines.append(f"  {ev}: observer targets met on {len(met)} of {len(tg)} plants"
-                     + (f"; missed on: {', '.join(missed)}" if missed else ""))
+        missed = [f"{lb} ({v.best_strategy or 'none reached its goal'} "
+                  f"{_f(v.peak_abs_accel)} > {v.limit:.3f})" for lb, v in tg.items() if not v.met]
+        lines.append(f"  {ev}: the best observer-based strategy meets [targets.observer] on "
+                     f"{len(met)} of {len(tg)} plants"
+                     + (f"; it misses on {', '.join(missed)} m/s^2" if missed else ""))
     for ev, c in (result.lmi_check or {}).items():
-        lines.append(f"  {ev}: lmi_feedback through the estimator {c.estimator:.3f} vs exact "
-                     f"states {c.full_state:.3f} m/s^2 (ratio {c.ratio:.2f}, "
-                     + ("within" if c.met else "outside") + " 25 %)")
+        verdict = "" if c.met is None else (
+            f", {'within' if c.met else 'above'} the {c.ratio_max:g} of "
+            "[targets.lmi_feedback]")
+        lines.append(f"  {ev}: lmi_feedback through the estimator {c.estimator:.3f} m/s^2 "
+                     f"against {c.full_state:.3f} on exact states (ratio {c.ratio:.2f}"
+                     f"{verdict})")
     return lines
 
 

@@ -100,23 +100,18 @@ def parse(t: Table, ctx: ProblemContext) -> ObserverSpec:
     from ..estimation.chain import EstimatorNoise
 
     sensors = parse_sensors(t.raw("sensors", None), str(ctx.file))
-    c = t.table("controller", None) or Table({}, t.file, t.key("controller"))
-    Ts = c.number("control_period_s", 1e-3, lo=1e-5, hi=0.02)
-    c.integer("delay_periods", 1, lo=1, hi=1)
+    # defaults and bounds: the declared keys (hevopt.keyref.kinds.OBSERVER_DESIGN)
+    c = t.sub("controller")
+    Ts = c.number("control_period_s")
+    c.integer("delay_periods")
     c.done()
-    et = t.table("estimator", None) or Table({}, t.file, t.key("estimator"))
-    d = EstimatorNoise()
-    noise = EstimatorNoise(
-        engine_torque_nm=et.number("engine_torque_nm", d.engine_torque_nm, positive=True,
-                                   hi=1e4),
-        motor_torque_nm=et.number("motor_torque_nm", d.motor_torque_nm, positive=True, hi=1e3),
-        shaft_speed_rad_s=et.number("shaft_speed_rad_s", d.shaft_speed_rad_s, positive=True,
-                                    hi=10.0))
+    et = t.sub("estimator")
+    noise = EstimatorNoise(**{k: et.number(k) for k in (
+        "engine_torque_nm", "motor_torque_nm", "shaft_speed_rad_s")})
     et.done()
-    rt = t.table("ripple", None) or Table({}, t.file, t.key("ripple"))
-    harmonics = rt.integer("harmonics", 3, lo=1, hi=8)
-    cstd = rt.number("coefficient_std_nm", 0.3, positive=True, hi=1e3)
-    ostd = rt.number("observation_std_nm", 20.0, positive=True, hi=1e4)
+    rt = t.sub("ripple")
+    harmonics = rt.integer("harmonics")
+    cstd, ostd = rt.number("coefficient_std_nm"), rt.number("observation_std_nm")
     rt.done()
     feedback = None
     lmi = None
@@ -132,9 +127,8 @@ def parse(t: Table, ctx: ProblemContext) -> ObserverSpec:
     ver = None
     vt = t.table("verification", None)
     if vt is not None:
-        ver = {"event": vt.string("event", "start", choices=("start", "stop")),
-               "ripple_scale": vt.number("ripple_scale", 1.0, positive=True, hi=10.0),
-               "learn_time_s": vt.number("learn_time_s", 0.3, nonnegative=True, hi=10.0)}
+        ver = {k: (vt.string if k == "event" else vt.number)(k)
+               for k in ("event", "ripple_scale", "learn_time_s")}
         vt.done()
     return ObserverSpec(sensors=sensors, sample_time_s=Ts, noise=noise, harmonics=harmonics,
                         coefficient_std_nm=cstd, observation_std_nm=ostd, feedback=feedback,
@@ -279,6 +273,8 @@ def write_outputs(result: ObserverDesignResult, out: Path, *, figures: bool = Tr
 def _figure(result: ObserverDesignResult) -> Any:
     from matplotlib.figure import Figure
 
+    from ..estimation.chain import ESTIMATOR_STATES
+
     fig = Figure(figsize=(10, 4.2))
     ax = fig.add_subplot(1, 2, 1)
     th = np.linspace(0, 2 * math.pi, 400)
@@ -295,7 +291,8 @@ def _figure(result: ObserverDesignResult) -> Any:
         t = tr["t_s"]
         true_d = tr["sig_T_eng"] - tr["T_model"]
         ax2.plot(t, true_d, lw=0.8, label="plant - model (N m)")
-        ax2.plot(t, tr["xh"][-1], lw=0.8, label="estimated d (N m)")
+        d_row = ESTIMATOR_STATES.index("d_eng")  # the accelerometer's states follow it
+        ax2.plot(t, tr["xh"][d_row], lw=0.8, label="estimated d (N m)")
         ax2.plot(t, tr["d_ripple"], lw=0.8, label="learnt ripple (N m)")
         ax2.set_xlabel("time from the event's start (s)")
         ax2.legend(fontsize=7)

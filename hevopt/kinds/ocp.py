@@ -57,7 +57,7 @@ import numpy as np
 
 from ..config import Table
 from ..errors import NoSolutionError
-from ..metrics import METRIC_UNITS, EventMetrics, Target, ocp_targets
+from ..metrics import METRIC_UNITS, EventMetrics, Target
 from ..ocp import (
     OCPSolution,
     Resimulation,
@@ -76,12 +76,19 @@ from ..problem import Problem, ProblemContext
 from ..records import ProblemRecord, Record, Status, attachment
 from ..results import atomic_write
 from ..simulate import EVENTS, EventRun, EventSetup, EventSpec, PlantPerturbation
-from ..strategies import Strategy, known_strategies, parse_feedback_gain, strategy_kind
+from ..strategies import (
+    Strategy,
+    default_gain_lines,
+    known_strategies,
+    parse_feedback_gain,
+    strategy_kind,
+)
 from .event import _event_spec, _fmt, _perturbations, parse_settings
 from .event_records import StrategyRecord, TimeseriesRef, TrajectoryRef
 from .ocp_records import OCPBlock, ParetoRow, PhaseRecord, solver_outcome
 from .ocp_strategies import EVENT_STRATEGIES, parse_ocp_table
 from .ocp_sweep import solve_points, solve_task, sweep_workers
+from .targets import NO_TARGETS, TargetsSpec, ocp_feedback_targets, parse_targets
 
 __all__ = ["EVENT_STRATEGIES", "OCPProblemSpec", "OCPResult", "parse", "solve", "summary",
            "write_outputs"]
@@ -107,6 +114,8 @@ class OCPProblemSpec:
         Plants of the robustness study.
     pareto_crank_times_s
         Cranking times of the Pareto sweep (empty for none).
+    targets
+        The limits the file sets (:mod:`hevopt.kinds.targets`; none by default).
     """
 
     event: EventSpec
@@ -116,6 +125,7 @@ class OCPProblemSpec:
     strategy_options: Mapping[str, Any]
     perturbations: tuple[PlantPerturbation, ...]
     pareto_crank_times_s: tuple[float, ...] = ()
+    targets: TargetsSpec = NO_TARGETS
 
     def planned_ocp(self) -> TorqueOCP:
         """The OCP as it is planned: with a robustness term and ``ocp_feedback`` among the
@@ -133,7 +143,8 @@ class OCPProblemSpec:
         return {"event": self.event, "ocp": self.ocp, "transcription": self.transcription,
                 "strategies": list(self.strategies),
                 "robustness": [p.to_dict() for p in self.perturbations],
-                "pareto_crank_times_s": list(self.pareto_crank_times_s)}
+                "pareto_crank_times_s": list(self.pareto_crank_times_s)} | (
+                    {"targets": self.targets.to_dict()} if self.targets.to_dict() else {})
 
 
 def parse(t: Table, ctx: ProblemContext) -> OCPProblemSpec:
@@ -164,15 +175,11 @@ def parse(t: Table, ctx: ProblemContext) -> OCPProblemSpec:
 
     load_tunings(options)  # in full, with their vehicles: errors now, not after a long run
     cruise, ctrl, substeps = parse_settings(t)
-    et = t.table(event, None)
-    if et is None:
-        raise t.missing(event, f"a table [{event}] describing the {event} event is needed")
-    spec = _event_spec(et, event, cruise, ctrl, substeps)
+    spec = _event_spec(t.sub(event), event, cruise, ctrl, substeps)
     other = "stop" if event == "start" else "start"
     if t.has(other):
         raise t.error(other, t.raw(other), f"the problem solves the '{event}' event only")
-    ot = t.table("ocp")
-    assert ot is not None
+    ot = t.sub("ocp")
     fields = parse_ocp_table(ot, event)
     ot.done()
     tr = fields.pop("transcription")
@@ -200,7 +207,7 @@ def parse(t: Table, ctx: ProblemContext) -> OCPProblemSpec:
         pt.done()
     return OCPProblemSpec(event=spec, ocp=ocp, transcription=tr, strategies=tuple(names),
                           strategy_options=options, perturbations=perturbations,
-                          pareto_crank_times_s=sweep)
+                          pareto_crank_times_s=sweep, targets=parse_targets(t, tuple(names)))
 
 
 @dataclass(frozen=True)
@@ -261,7 +268,8 @@ class OCPResult(Record):
             kind="torque-ocp", status=Status.SOLVED, problem=problem.record(),
             ocp=OCPBlock.of(sol, phases), metric_units=dict(METRIC_UNITS),
             events={ev: {name: run.metrics for name, run in runs.items()}},
-            robustness={ev: dict(robustness)}, targets=ocp_targets(robustness),
+            robustness={ev: dict(robustness)}, targets=ocp_feedback_targets(
+                problem.spec.targets.ocp_feedback, robustness),
             strategies={n: StrategyRecord.of(r.strategy) for n, r in runs.items()},
             pareto=tuple(pareto), resimulation=resimulation,
             trajectory=TrajectoryRef(csv="trajectory.csv", json="trajectory.json"),
@@ -569,6 +577,7 @@ def summary(result: OCPResult) -> str:
                      f"{m.rms_accel:6.4f} {m.vdv:6.4f} {m.peak_jerk:6.2f} "
                      f"{_fmt(m.duration_s, '5.2f')} {m.mg1_peak_power_w / 1e3:6.1f} "
                      f"{m.battery_peak_power_w / 1e3:6.1f} {m.mg1_energy_j / 1e3:6.2f}")
+    lines += default_gain_lines(result.strategies)
     robustness = result.robustness[result.event]
     labels = list(next(iter(robustness.values())))
     if len(labels) > 1:
@@ -582,8 +591,8 @@ def summary(result: OCPResult) -> str:
     if tg:
         met = [lb for lb, v in tg.items() if v.met]
         missed = [lb for lb, v in tg.items() if not v.met]
-        lines.append(f"  targets met on: {', '.join(met) or 'none'}"
-                     + (f"; missed on: {', '.join(missed)}" if missed else ""))
+        lines.append(f"  ocp_feedback meets [targets.ocp_feedback] on {len(met)} of {len(tg)} "
+                     "plants" + (f"; it misses on {', '.join(missed)}" if missed else ""))
     below = result.stats.get("sweep_below_plan")
     if below is not None:
         lines.append(f"  note: the sweep's plan at {below['crank_time_s']:.3f} s has a lower "

@@ -20,9 +20,6 @@ from typing import TYPE_CHECKING, Any
 from ..config import Table
 from ..errors import NoSolutionError, ProblemError
 from ..ocp import (
-    HESSIANS,
-    SOLVERS,
-    TRANSCRIPTIONS,
     OCPLimits,
     OCPSolution,
     OCPWeights,
@@ -43,19 +40,14 @@ __all__ = ["EVENT_STRATEGIES", "OCPStrategyOptions", "parse_ocp_table", "parse_t
 
 
 def parse_transcription(t: Table | None) -> Transcription:
-    """The ``[transcription]`` table (all keys optional)."""
+    """The ``[transcription]`` table (all keys optional; defaults and bounds: the declared
+    keys, :func:`hevopt.keyref.events.ocp_tables`)."""
     if t is None:
         return Transcription()
-    N = t.integer("N", None, lo=20, hi=20000)
     out = Transcription(
-        method=t.string("method", "multiple-shooting", choices=TRANSCRIPTIONS), N=N,
-        rk4_steps=t.integer("rk4_steps", 1, lo=1, hi=16), degree=t.integer("degree", 3, lo=1,
-                                                                            hi=9),
-        solver=t.string("solver", "ipopt", choices=SOLVERS),
-        hessian=t.string("hessian", "exact", choices=HESSIANS),
-        tol=t.number("tol", 1e-6, positive=True, hi=1e-2),
-        max_iter=t.integer("max_iter", 300, lo=1, hi=100000),
-        jit=t.boolean("jit", True))
+        method=t.string("method"), N=t.integer("N"), rk4_steps=t.integer("rk4_steps"),
+        degree=t.integer("degree"), solver=t.string("solver"), hessian=t.string("hessian"),
+        tol=t.number("tol"), max_iter=t.integer("max_iter"), jit=t.boolean("jit"))
     t.done()
     return out
 
@@ -95,25 +87,16 @@ def parse_ocp_table(t: Table | None, event: str | None = None) -> dict[str, Any]
             t.number("target_rest_crank_deg", lo=-720.0, hi=720.0))
     w = t.table("weights", None)
     if w is not None:
-        d = OCPWeights()
-        out["weights"] = OCPWeights(**{k: w.number(k, getattr(d, k), nonnegative=True)
-                                       for k in ("accel", "jerk", "torque_rate", "energy",
-                                                 "ripple_robust", "crank_robust")})
+        out["weights"] = OCPWeights(**{k: w.number(k) for k in (
+            "accel", "jerk", "torque_rate", "energy", "ripple_robust", "crank_robust")})
         if out["weights"].accel <= 0:
             raise w.error("accel", out["weights"].accel, "a positive weight is expected")
         w.done()
     lt = t.table("limits", None)
     if lt is not None:
-        d = OCPLimits()
-        out["limits"] = OCPLimits(
-            wheel_torque_band_nm=lt.number("wheel_torque_band_nm", d.wheel_torque_band_nm,
-                                           positive=True),
-            battery_power_w=lt.number("battery_power_w", None, positive=True),
-            limit_margin=lt.number("limit_margin", d.limit_margin, lo=0.0, hi=0.5),
-            post_speed_band=lt.number("post_speed_band", d.post_speed_band, positive=True,
-                                      hi=1.0),
-            rest_speed_tol_rad_s=lt.number("rest_speed_tol_rad_s", d.rest_speed_tol_rad_s,
-                                           positive=True))
+        out["limits"] = OCPLimits(**{k: lt.number(k) for k in (
+            "wheel_torque_band_nm", "battery_power_w", "limit_margin", "post_speed_band",
+            "rest_speed_tol_rad_s")})
         lt.done()
     out["transcription"] = parse_transcription(t.table("transcription", None))
     return out
@@ -241,21 +224,22 @@ def _source(t: Table | None, ctx: ProblemContext, default: str) -> str:
 
 
 def _parse_ocp_feedback_strategy(t: Table | None, ctx: ProblemContext) -> OCPStrategyOptions:
-    if t is None:  # a clear error: the feedback needs its gain
-        parse_feedback_gain(None, ctx, "ocp_feedback")
-    assert t is not None
+    if t is None:  # the default gain, the default OCP
+        return OCPStrategyOptions(fields={"transcription": Transcription()},
+                                  feedback=parse_feedback_gain(None, ctx, "ocp_feedback"),
+                                  source=_source(t, ctx, "strategy.ocp_feedback"))
     gain_keys = ("gain_f", "gains", "tuning")
     sub = {k: t.data[k] for k in gain_keys if k in t.data}
     rest = {k: v for k, v in t.data.items() if k not in gain_keys}
     for k in t.data:
         t.raw(k)
     t.done()
-    ot = Table(rest, ctx.file, t.prefix)
+    ot = Table(rest, ctx.file, t.prefix, kind=t.kind)
     for k in gain_keys:  # known here too, so that a misspelt gain key gets its suggestion
         ot.raw(k, None)
     fields = parse_ocp_table(ot)
     ot.done()
-    fb = parse_feedback_gain(Table(sub, ctx.file, t.prefix), ctx, "ocp_feedback")
+    fb = parse_feedback_gain(Table(sub, ctx.file, t.prefix, kind=t.kind), ctx, "ocp_feedback")
     return OCPStrategyOptions(fields=fields, feedback=fb,
                               source=_source(t, ctx, "strategy.ocp_feedback"))
 

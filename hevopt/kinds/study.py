@@ -112,8 +112,9 @@ class StudySpec:
 
 def _base_data(t: Table, ctx: ProblemContext, data: dict[str, Any], kind: str
                ) -> dict[str, Any]:
-    """The base's tables as a sample starts from them (overrides applied, no robustness)."""
-    base = {k: v for k, v in data.items() if k not in ("vehicle", "robustness")}
+    """The base's tables as a sample starts from them (overrides applied; no robustness, and no
+    targets: the study's ``[requirements]`` are what its samples are judged by)."""
+    base = {k: v for k, v in data.items() if k not in ("vehicle", "robustness", "targets")}
     base.setdefault("name", Path(t.data["base"]).stem)  # not the label naming it in messages
     if t.has("events") or t.has("strategies"):
         if kind not in EVENT_KINDS:

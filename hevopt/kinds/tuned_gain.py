@@ -90,6 +90,19 @@ def tuned_gain(path: Path) -> float:
     return _solved_gain(load_tuning(path))
 
 
+def _problem_source(problem: Any) -> TunedGainSource:
+    """A gain-tuning problem built in memory (the default gain's), keyed on its spec and its
+    vehicle."""
+    import json
+
+    from ..results import to_jsonable
+
+    h = hashlib.sha256()
+    h.update(json.dumps(to_jsonable(problem.spec), sort_keys=True, default=str).encode())
+    h.update(problem.vehicle.digest().encode())
+    return TunedGainSource(key=h.hexdigest(), problem=problem)
+
+
 def _each_feedback(options: Any) -> list[FeedbackOptions]:
     """The :class:`FeedbackOptions` in a strategy's options: itself, or a dataclass field."""
     if isinstance(options, FeedbackOptions):
@@ -118,6 +131,9 @@ def _resolved(options: Any) -> Any:
     if isinstance(options, FeedbackOptions):
         if options.gain_f is None and options.tuning is not None:
             return dataclasses.replace(options, gain_f=tuned_gain(options.tuning))
+        if options.gain_f is None and options.problem is not None:  # the default gain
+            return dataclasses.replace(options,
+                                       gain_f=_solved_gain(_problem_source(options.problem)))
         return options
     if _each_feedback(options):
         return dataclasses.replace(options, **{

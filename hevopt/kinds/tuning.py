@@ -162,16 +162,12 @@ def _pair(t: Table, key: str) -> tuple[float, float]:
 
 
 def _parse_requirements(t: Table) -> Requirements:
-    rq = t.table("requirements")  # required: raises when absent
-    if rq is None:  # never without a default; narrows the type (was an assert)
-        raise t.missing("requirements")
-    mp = rq.number("max_overshoot", positive=True)
+    rq = t.sub("requirements")  # defaults and bounds: hevopt.keyref.kinds.GAIN_TUNING
+    mp = rq.number("max_overshoot")
     if mp >= 1.0:
         raise rq.error("max_overshoot", mp, "a fraction in (0, 1) is expected, e.g. 0.05 for 5 %")
-    ts = rq.number("max_settling_time_s", positive=True)
-    zmin = rq.number("min_damping", None, positive=True, hi=1.0)
-    fn = rq.number("max_natural_hz", None, positive=True)
-    fmax = rq.number("max_gain", None, positive=True)
+    ts, zmin = rq.number("max_settling_time_s"), rq.number("min_damping")
+    fn, fmax = rq.number("max_natural_hz"), rq.number("max_gain")
     rq.done()
     return Requirements(max_overshoot=mp, max_settling_time_s=ts, min_damping=zmin,
                         max_natural_hz=fn, max_gain=fmax)
@@ -195,8 +191,7 @@ def _parse_robust(t: Table, v: VehicleParams) -> RobustSpec | None:
     if rb is None:
         return None
     leaves = vehicle_leaves(v)
-    include = rb.boolean("include_nominal", True)
-    points = rb.integer("check_points", 3, lo=2, hi=9)
+    include, points = rb.boolean("include_nominal"), rb.integer("check_points")
     ranges: dict[str, tuple[float, float]] = {}
     for key in [k for k in rb.data if k not in ("scale", "include_nominal", "check_points")]:
         if key not in leaves:
@@ -255,15 +250,14 @@ def _parse_lmi(t: Table, method: str, req: Requirements) -> LmiSpec | None:
             raise t.error("lmi", lt.data, "only with method = \"lmi\"")
         return None
     if lt is None:
-        lt = Table({}, t.file, "lmi")
-    model = lt.string("model", "two-mass", choices=("two-mass", "chain"))
+        lt = t.sub("lmi")
+    model = lt.string("model")
     inputs = lt.string("inputs", "motors" if model == "chain" else "differential",
                        choices=("motors", "differential"))
     if model == "two-mass" and inputs != "differential":
         raise lt.error("inputs", inputs, "the two-mass model has one input, the torque at the "
                        "differential: \"differential\"")
-    tighten = lt.number("tighten", 1e-3, positive=True, hi=0.1)
-    use_req = lt.boolean("requirement_regions", True)
+    tighten, use_req = lt.number("tighten"), lt.boolean("requirement_regions")
     regions = tuple(_parse_region(rt) for rt in lt.tables("regions"))
     lt.done()
     if not use_req and not regions:
@@ -302,8 +296,7 @@ def _parse_loci(t: Table, v: VehicleParams, method: str, lmi: LmiSpec | None,
         if has_range == has_scale:
             raise lt.error("range", lt.data.get("range"), "exactly one of range = [low, high] "
                            "or scale = [low, high]")
-        points = lt.integer("points", 61, lo=3, hi=2000)
-        spacing = lt.string("spacing", "linear", choices=("linear", "log"))
+        points, spacing = lt.integer("points"), lt.string("spacing")
         if has_range:
             lo, hi = lt.numbers("range", length=2)
             if par != "f" and (lo <= 0 or hi <= lo):
@@ -349,12 +342,9 @@ def parse(t: Table, ctx: ProblemContext) -> TuningSpec:
                       "norm: \"min-gain\"")
     req = _parse_requirements(t)
     tm, source, over = _parse_two_mass(t, ctx.vehicle)
-    dt = t.table("discrete", None)
-    Ts, delay = 1e-3, 1
-    if dt is not None:
-        Ts = dt.number("sample_time_s", 1e-3, positive=True, hi=1.0)
-        delay = dt.integer("delay_samples", 1, lo=0, hi=10)
-        dt.done()
+    dt = t.sub("discrete")
+    Ts, delay = dt.number("sample_time_s"), dt.integer("delay_samples")
+    dt.done()
     robust = _parse_robust(t, ctx.vehicle)
     lmi = _parse_lmi(t, method, req)
     chain = lmi is not None and lmi.model == "chain"

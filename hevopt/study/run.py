@@ -142,6 +142,11 @@ def build_event_context(problem: Any) -> EventContext:
 def _retuned(options: Any, vehicle: VehicleParams) -> Any:
     """Options with each gain-tuning problem solved anew on ``vehicle``."""
     if isinstance(options, FeedbackOptions):
+        if options.tuning is None and options.problem is not None:  # the default gain
+            from ..kinds.tuned_gain import resolve_tunings
+            from ..strategies import default_gain_on
+
+            return resolve_tunings({"f": default_gain_on(vehicle)})["f"]
         if options.tuning is None:
             return options
         from ..config import read_toml
