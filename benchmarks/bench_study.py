@@ -14,21 +14,21 @@ strategies, over mass, half-shaft stiffness, ripple and crank error) cut to ``--
   and the record). Target: at most 10 %.
 - the resident memory of each worker over the 2-worker study (must stay flat).
 - The warm-started torque-OCP re-solve across samples (``--ocp-vehicles``, default 8; 0 skips
-  it): ``problems/crank-ocp.toml``'s OCP (N = 1000, both robustness terms, free cranking time)
-  on vehicles drawn from the ``vehicle.*`` ranges of ``problems/fleet-ocp.toml`` (its
-  ``plant.*`` keys are the simulated plant's, not the OCP's), re-solved as a study's worker
-  does (:class:`hevopt.ocp.warm.OCPResolver`: one parametric NLP, each vehicle from the nominal
-  solution and multipliers). Printed: the median re-solve time and iterations against cold
-  solves of the first ``--ocp-cold`` vehicles (default 2) in the same run, on the same NLP
-  from the compensation strategy (what a cold solve costs beyond its build), and the build of
-  an NLP with one vehicle's numbers folded in (what each sample paid before: its stage
-  functions compiled anew). Targets: median at most 1.0 s and 12 iterations, ten times faster
-  than the cold solve. Also the resident memory over the re-solves (first against last: must
-  stay flat) and the time spent outside IPOPT per re-solve (set-up, checks, the solution's
-  outputs).
+  it): ``problems/crank-ocp.toml``'s OCP (N = 1000, or ``--ocp-N``; both robustness terms, free
+  cranking time) on vehicles drawn from the ``vehicle.*`` ranges of ``problems/fleet-ocp.toml``
+  (its ``plant.*`` keys are the simulated plant's, not the OCP's), re-solved as a study's
+  worker does (:class:`hevopt.ocp.warm.OCPResolver`: one parametric NLP, each vehicle from the
+  solution and multipliers of its nearest anchor). The same cars in the same run three ways:
+  from the nearest anchor, from the nominal alone (the resolver without anchors) and cold on the
+  same NLP from the compensation strategy (the first ``--ocp-cold``, default all). Printed:
+  per car its iterations (every solver run, failed warm starts included) and time, the medians
+  of each way (targets: median at most 1.0 s and 12 iterations), the anchors solved and what
+  they cost (once per worker, apart), and the resident memory after each re-solve over
+  ``--ocp-rounds`` rounds of the cars (first, middle and last: must stay flat).
 
 Run: ``python benchmarks/bench_study.py [--samples N] [--overhead-samples M]
-[--ocp-vehicles K] [--ocp-cold C] [--ocp-only]``.
+[--ocp-vehicles K] [--ocp-cold C] [--ocp-N N] [--ocp-rounds R] [--ocp-anchor-keys KEYS]
+[--ocp-only]``.
 """
 
 from __future__ import annotations
@@ -119,11 +119,10 @@ def _overhead(problem, n: int) -> tuple[float, float]:
     return min(study), min(direct)
 
 
-def _ocp_resolves(n: int, n_cold: int) -> None:
-    """The warm-started OCP re-solve against cold solves (see the module)."""
+def _ocp_cars(n: int, tr_N: int | None):
+    """crank-ocp.toml's OCP and transcription (``N`` replaced when given), its nominal setup,
+    and ``n`` vehicles drawn from fleet-ocp.toml's ``vehicle.*`` ranges."""
     from hevopt.kinds.tuned_gain import resolve_tunings
-    from hevopt.ocp import build_event_nlp, solve_event_ocp
-    from hevopt.ocp.warm import OCPResolver
     from hevopt.params import parse_vehicle
     from hevopt.problem import load_problem
     from hevopt.simulate import event_setup
@@ -134,63 +133,118 @@ def _ocp_resolves(n: int, n_cold: int) -> None:
     spec = dataclasses.replace(base.spec,
                                strategy_options=resolve_tunings(base.spec.strategy_options))
     ocp, tr = spec.planned_ocp(), spec.transcription
+    if tr_N is not None:
+        tr = dataclasses.replace(tr, N=tr_N)
     fleet = load_problem(ROOT / "problems" / "fleet-ocp.toml").spec
     params = tuple(p for p in fleet.parameters if p.key.startswith("vehicle."))
     rows = design(params, n, fleet.sampler, fleet.seed)
     vdata = fleet.vehicle_data
     setups = [event_setup(spec.event, parse_vehicle(apply_sample({}, vdata, r)[1], "bench"))
               for r in rows]
+    return ocp, tr, event_setup(spec.event, base.vehicle), setups, params
+
+
+def _resolve_all(resolver, setups, rounds: int, label: str, show: bool) -> dict:
+    """Every car re-solved ``rounds`` times in turn; medians of the first round, RSS after
+    each re-solve."""
+    times, iters, modes, rss, objs = [], [], [], [], []
+    anchor_its = 0
+    for r in range(rounds):
+        for st in setups:
+            t = time.perf_counter()
+            sol, _ = resolver.solve(st)
+            wall = time.perf_counter() - t
+            info = sol.stats["resolve"]
+            rss.append(_rss() / 2**20)
+            anchor_its += info.get("anchor_iterations", 0)
+            if r:
+                continue
+            times.append(wall - _anchor_time(info))
+            iters.append(info["iterations"])
+            modes.append(info["mode"])
+            objs.append(sol.objective)
+            if show:
+                v = st.vehicle
+                a = dict(info.get("anchor") or {})
+                a.pop("index", None)
+                frm = " from " + ", ".join(f"{k} {x:.0f}" for k, x in a.items()) if a else ""
+                print(f"    {label}: {v.inertia.mass_kg:6.0f} kg, k_Ds {v.compliance.k_Ds:5.0f}:"
+                      f" {modes[-1]}{frm}, {iters[-1]} iterations, {times[-1]:.2f} s, "
+                      f"objective {sol.objective:.5g}", flush=True)
+    return {"times": times, "iters": iters, "modes": modes, "rss": rss, "objs": objs,
+            "anchor_iterations": anchor_its}
+
+
+def _anchor_time(info: dict) -> float:
+    return float(info.get("anchor_wall_time_s", 0.0))
+
+
+def _ocp_resolves(n: int, n_cold: int, tr_N: int | None, rounds: int,
+                  keys: tuple[str, ...]) -> None:
+    """The warm-started OCP re-solve against cold solves (see the module)."""
+    from hevopt.ocp import solve_event_ocp
+    from hevopt.ocp.warm import ANCHOR_STEP, OCPResolver
+
+    ocp, tr, nominal, setups, params = _ocp_cars(n, tr_N)
     print(f"torque OCP of crank-ocp.toml (N = {tr.N}, ripple_robust {ocp.weights.ripple_robust:g},"
           f" crank_robust {ocp.weights.crank_robust:g}) on {n} vehicles of fleet-ocp.toml's "
           f"ranges ({', '.join(p.key for p in params)})")
     t0 = time.perf_counter()
-    resolver = OCPResolver.build(ocp, event_setup(spec.event, base.vehicle), tr)
+    resolver = OCPResolver.build(ocp, nominal, tr, anchor_keys=keys)
     nom = resolver.nominal
     print(f"  parametric NLP built in {resolver.nlp.build_time_s:.1f} s; nominal solved cold in "
           f"{nom.solve_time_s:.1f} s, {nom.iterations} iterations "
           f"({time.perf_counter() - t0:.1f} s in all)")
-    times, iters, outside, rss, modes = [], [], [], [], []
-    for st in setups:
-        t = time.perf_counter()
-        sol, _ = resolver.solve(st)
-        wall = time.perf_counter() - t
-        times.append(wall)
-        iters.append(sol.stats["resolve"]["iterations"])
-        outside.append(wall - sol.solve_time_s)
-        modes.append(sol.stats["resolve"]["mode"])
-        rss.append(_rss() / 2**20)
-        v = st.vehicle
-        print(f"    {v.inertia.mass_kg:6.0f} kg, k_Ds {v.compliance.k_Ds:5.0f}: {modes[-1]}, "
-              f"{iters[-1]} iterations, {wall:.2f} s, objective {sol.objective:.5g}", flush=True)
+    # the same cars three ways, in this run: from the nominal alone (one anchor), from the
+    # nearest anchor, and cold on the same NLP
+    zero = (0,) * len(keys)
+    alone = dataclasses.replace(resolver, anchor_step=0.0, anchors={zero: resolver.anchors[zero]},
+                                solves=dict.fromkeys(resolver.solves, 0))
+    old = _resolve_all(alone, setups, 1, "nominal only", True)
+    t = time.perf_counter()
+    new = _resolve_all(resolver, setups, rounds, "anchors", True)
+    new_wall = time.perf_counter() - t
+    anchors = sorted(resolver.anchors.values(), key=lambda a: a.index)
+    print(f"  anchors (step {ANCHOR_STEP * 100:.1f} % in {', '.join(resolver.anchor_keys)}): "
+          + ", ".join(f"{'/'.join(f'{x:.0f}' for x in a.values.values())} {a.mode} "
+                      f"{a.iterations} it" for a in anchors)
+        + f"; {new['anchor_iterations']} iterations in all, once per worker")
     cold_t, cold_it = [], []
     for st in setups[:n_cold]:
         nlp = resolver.nlp.for_setup(st)
         t = time.perf_counter()
-        c = solve_event_ocp(ocp, st, tr, nlp=nlp)
+        try:
+            c = solve_event_ocp(ocp, st, tr, nlp=nlp)
+        except Exception as exc:  # noqa: BLE001 - printed, the benchmark goes on
+            print(f"    cold: no solution ({exc})")
+            continue
         cold_t.append(time.perf_counter() - t)
         cold_it.append(c.iterations)
-        print(f"    cold: {cold_it[-1]} iterations, {cold_t[-1]:.2f} s, objective "
-              f"{c.objective:.5g}", flush=True)
-    if n_cold:
-        t = time.perf_counter()
-        folded = build_event_nlp(ocp, setups[0], tr)
-        print(f"  an NLP with vehicle 0's numbers folded in: built (stage functions compiled) in "
-              f"{time.perf_counter() - t:.1f} s ({folded.build_time_s:.1f} s), once per sample "
-              "before")
-    med_t, med_it = statistics.median(times), statistics.median(iters)
-    print(f"  warm re-solve: median {med_t:.2f} s, {med_it:.0f} iterations (targets <= 1.0 s, "
-          f"<= 12); range {min(times):.2f}-{max(times):.2f} s, {min(iters)}-{max(iters)} "
-          f"iterations; {modes.count('warm')}/{n} warm, {modes.count('cold')} cold after a "
-          "failed warm start")
-    if n_cold:
+        print(f"    cold: {st.vehicle.inertia.mass_kg:6.0f} kg, {cold_it[-1]} iterations, "
+              f"{cold_t[-1]:.2f} s, objective {c.objective:.5g}", flush=True)
+
+    def line(name: str, r: dict) -> str:
+        mt, mi = statistics.median(r["times"]), statistics.median(r["iters"])
+        return (f"  {name}: median {mt:.2f} s, {mi:.1f} iterations; range "
+                f"{min(r['times']):.2f}-{max(r['times']):.2f} s, {min(r['iters'])}-"
+                f"{max(r['iters'])} iterations; {r['modes'].count('warm')}/{n} warm, "
+                f"{r['modes'].count('cold')} cold after failed warm starts")
+    print("  re-solves (targets: median <= 1.0 s and <= 12 iterations):")
+    print(line("from the nearest anchor", new))
+    print(line("from the nominal alone  ", old))
+    if cold_t:
         ct, ci = statistics.median(cold_t), statistics.median(cold_it)
-        print(f"  cold solve (same NLP, compensation strategy, {n_cold} vehicles): median "
-              f"{ct:.2f} s, {ci:.0f} iterations; warm is {ct / med_t:.1f}x faster, "
-              f"{ci / med_it:.1f}x fewer iterations (target >= 10x)")
-    print(f"  outside IPOPT per re-solve: median {statistics.median(outside) * 1e3:.0f} ms "
-          f"({statistics.median(outside) / med_t * 100:.1f} % of the re-solve)")
-    print(f"  RSS over the re-solves: {rss[0]:.0f} MB after the first, {rss[-1]:.0f} MB after "
-          f"the last ({(rss[-1] - rss[0]) / max(len(rss) - 1, 1):+.2f} MB per re-solve)")
+        print(f"  cold solve (same NLP, compensation strategy, {len(cold_t)} vehicles): median "
+              f"{ct:.2f} s, {ci:.1f} iterations")
+    anchor_s = new_wall - sum(new["times"]) if rounds == 1 else math.nan
+    print(f"  anchors' cost in this run: {new['anchor_iterations']} iterations"
+          + (f", {anchor_s:.1f} s" if rounds == 1 else ""))
+    rss = new["rss"]
+    half = len(rss) // 2
+    print(f"  RSS over {len(rss)} re-solves ({rounds} rounds of {n} cars): {rss[0]:.1f} MB after "
+          f"the first, {rss[half]:.1f} MB after re-solve {half + 1}, {rss[-1]:.1f} MB after the "
+          f"last ({(rss[-1] - rss[half]) / max(len(rss) - 1 - half, 1) * 1024:+.0f} kB per "
+          "re-solve over the second half)")
 
 
 def main() -> None:
@@ -198,11 +252,23 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=256)
     ap.add_argument("--overhead-samples", type=int, default=16)
     ap.add_argument("--ocp-vehicles", type=int, default=8)
-    ap.add_argument("--ocp-cold", type=int, default=2)
+    ap.add_argument("--ocp-cold", type=int, default=8, help="cars also solved cold")
+    ap.add_argument("--ocp-N", type=int, default=None,
+                    help="OCP intervals (default: crank-ocp.toml's 1000)")
+    ap.add_argument("--ocp-rounds", type=int, default=1,
+                    help="times every car is re-solved (memory over many re-solves)")
+    ap.add_argument("--ocp-anchor-keys", default=None,
+                    help="vehicle numbers the anchors span, comma-separated (default: "
+                         "hevopt.ocp.warm.ANCHOR_KEYS)")
     ap.add_argument("--ocp-only", action="store_true", help="only the OCP re-solves")
     args = ap.parse_args()
     if args.ocp_vehicles > 0:
-        _ocp_resolves(args.ocp_vehicles, min(args.ocp_cold, args.ocp_vehicles))
+        from hevopt.ocp.warm import ANCHOR_KEYS
+
+        keys = (tuple(args.ocp_anchor_keys.split(",")) if args.ocp_anchor_keys
+                else ANCHOR_KEYS)
+        _ocp_resolves(args.ocp_vehicles, min(args.ocp_cold, args.ocp_vehicles), args.ocp_N,
+                      args.ocp_rounds, keys)
     if args.ocp_only:
         return
     problem = _problem(args.samples)

@@ -381,7 +381,25 @@ def _parse_vehicle(data: dict[str, Any], file: str | Path) -> VehicleParams:
         plant=parse_plant(t),
     )
     t.done()
+    if out.plant is not None:
+        _check_masses(t, out)
     return out
+
+
+def _check_masses(t: Table, v: VehicleParams) -> None:
+    """The vehicle plant's masses add up to the chain's: body + powertrain + unsprung is
+    ``[inertia] mass_kg`` (the chain's body inertia m r_w^2; a car made heavier in one place
+    only would be two cars)."""
+    p = v.plant
+    assert p is not None
+    m, total = v.inertia.mass_kg, p.total_mass_kg
+    if abs(total - m) > 1e-3 * m:
+        body = t.table("body")
+        assert body is not None
+        want = m - p.powertrain.mass_kg - sum(p.suspension.unsprung_mass_kg)
+        raise body.error("mass_kg", p.body.mass_kg,
+                         f"body + powertrain + unsprung ({total:.1f} kg) must equal [inertia] "
+                         f"mass_kg ({m:g} kg): a body mass_kg of {want:.1f} is expected")
 
 
 def _battery(t: Table) -> BatteryParams:

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import copy
 import importlib
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -272,11 +273,20 @@ def default_gain_on(vehicle: Any) -> FeedbackOptions:
 
 
 def default_gain_lines(strategies: Mapping[str, Any]) -> list[str]:
-    """Summary lines naming the strategies whose gain f is the default one (``strategies``:
-    name -> :class:`hevopt.kinds.event_records.StrategyRecord` or :class:`Strategy`)."""
-    return [f"  {name}: f = {s.feedback_gain:g} N m s/rad, the {DEFAULT_GAIN_SOURCE}"
-            for name, s in strategies.items()
-            if s.feedback_gain is not None and DEFAULT_GAIN_SOURCE in s.description]
+    """Summary lines giving each feedback strategy's gain f and where it comes from (the
+    source a gain's description ends with: the problem file, a gains file, a gain-tuning
+    problem or the default tuning); ``strategies``: name ->
+    :class:`hevopt.kinds.event_records.StrategyRecord` or :class:`Strategy`."""
+    out = []
+    for name, s in strategies.items():
+        if s.feedback_gain is None:
+            continue
+        m = re.search(r"\(([^()]*)\)$", s.description)
+        src = m[1] if m else ""
+        src = f", the {src}" if src == DEFAULT_GAIN_SOURCE else (f", from the {src}" if src
+                                                                  else "")
+        out.append(f"  {name}: f = {s.feedback_gain:g} N m s/rad{src}")
+    return out
 
 
 def _parse_comp_feedback(t: Table | None, ctx: ProblemContext) -> FeedbackOptions:

@@ -38,6 +38,7 @@ DEFAULT_VEHICLE_FILE = "vehicle.toml"
 """The vehicle file of ``--vehicle`` without a name: a copy of the reference vehicle to edit."""
 
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]{0,94}\.toml")
+_NAME_LINE = re.compile(r'^name = "reference-vehicle"', re.M)
 _VEHICLE_LINE = re.compile(r'^vehicle = "reference-vehicle\.toml"', re.M)
 _BASE_LINE = re.compile(r'^base = "study-base\.toml"', re.M)
 
@@ -134,7 +135,11 @@ def write_template(kind: str, out: str | Path | None = None, *, vehicle: str | N
         text = _BASE_LINE.sub(f'base = "{base}"', text, count=1)
         files.append(_File(folder / base, _retarget(template_text("event"), vname, base)))
     files.insert(0, _File(target, _retarget(text, vname, target.name)))
-    files.append(_File(folder / vname, _reference_vehicle_text(), shared=True))
+    vtext = _reference_vehicle_text()
+    if vname != REFERENCE_VEHICLE_FILE:  # a copy to edit: results are labelled with its name
+        vtext = _NAME_LINE.sub(f'name = "{Path(vname).stem}"   # your vehicle: results carry '
+                               'this name', vtext, count=1)
+    files.append(_File(folder / vname, vtext, shared=True))
     names = [f.path.name for f in files]
     if len(set(names)) != len(names):
         raise ProblemError("", "--vehicle", vname, "a name other than the problem file's "

@@ -3,9 +3,19 @@
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# One BLAS kernel and one thread in every process of the suite (Dask workers and CLI
+# subprocesses inherit them), whatever the CPU: OpenBLAS picks its kernels by CPU, and IPOPT's
+# path through a torque OCP (MUMPS on that BLAS) then differs between CPUs enough to end in
+# another local optimum. The catalogue baselines (tests/catalogue_baseline.py) were recorded
+# with these settings; set before numpy or casadi load their BLAS (checked in test_blas.py).
+os.environ.setdefault("OPENBLAS_CORETYPE", "Haswell")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+BLAS_LOADED_BEFORE = sorted(m for m in ("numpy", "scipy", "casadi") if m in sys.modules)
+"""Libraries that had loaded their BLAS before this file set the kernel (should be none)."""
 
 import pytest  # noqa: E402
 

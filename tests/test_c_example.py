@@ -8,6 +8,7 @@ relative speed) to 1e-12 relative.
 
 from __future__ import annotations
 
+import importlib.util
 import shutil
 import subprocess
 from pathlib import Path
@@ -19,7 +20,7 @@ import pytest
 from conftest import PROBLEMS
 from hevopt.cli import main
 from hevopt.gains import load_gains
-from hevopt.models.gearset import gearset_inverse_kinematics, gearset_kinematics
+from hevopt.models.gearset import gearset_inverse_kinematics
 from hevopt.runtime import GainController
 
 CC = shutil.which("cc") or shutil.which("gcc")
@@ -51,23 +52,12 @@ def example(gains_file, tmp_path_factory) -> Path:
     return exe
 
 
-def _samples(gains, n: int = 3000) -> np.ndarray:
-    """Sensor-like rows ``w_mg1 w_mg2 w_wheel T_mg1_ref T_mg2_ref dT_E``: a 30 km/h cruise while
-    the engine cranks to 1000 rpm, a decaying 5.44 Hz shuffle on the differential, motor
-    references that sometimes exceed the motors' peak torques, an engine ripple."""
-    act = gains.actuation
-    rng = np.random.default_rng(11)
-    t = np.arange(n) * gains.discrete.sample_time_s
-    w_b = 8.333 / 0.3 + 0.01 * rng.normal(size=n)
-    shuffle = 0.8 * np.sin(2 * np.pi * 5.44 * t) * np.exp(-1.5 * t)
-    w_r = act.eta * (w_b + shuffle)
-    w_pc = 104.7 * np.clip(t / 1.0, 0.0, 1.0)
-    w_mg1, w_mg2 = (np.array(v).ravel() for v in
-                    gearset_kinematics().map(n)(act.i01, act.i02, w_pc[None, :], w_r[None, :]))
-    T1 = 190.0 * np.sin(2 * np.pi * 1.3 * t)
-    T2 = 30.0 + 420.0 * np.cos(2 * np.pi * 0.7 * t)
-    dT_E = 60.0 * np.sin(2 * np.pi * 33.3 * t)
-    return np.column_stack([w_mg1, w_mg2, w_b, T1, T2, dT_E])
+def _samples(gains_file: Path) -> np.ndarray:
+    """The example's own samples (examples/c/samples.py, what its build line feeds it)."""
+    spec = importlib.util.spec_from_file_location("c_samples", EXAMPLE.parent / "samples.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.samples(str(gains_file))
 
 
 def _relative_speed(gains, rows: np.ndarray) -> np.ndarray:
@@ -92,7 +82,7 @@ def _controller(gains, rows: np.ndarray, w_rel: np.ndarray) -> np.ndarray:
 
 def test_example_matches_the_python_reference(gains_file, example):
     gains = load_gains(gains_file)
-    rows = _samples(gains)
+    rows = _samples(gains_file)
     stdin = "\n".join(" ".join(repr(float(v)) for v in row) for row in rows) + "\n"
     res = subprocess.run([str(example)], input=stdin, capture_output=True, text=True,
                          check=True)

@@ -413,6 +413,7 @@ def test_tuned_gain_cache_is_keyed_on_content_not_mtime(tmp_path, monkeypatch):
     f1 = tuned_gain(t)
     assert tuned_gain(t) == f1 and len(solves) == 1  # memoised
     _edit_keeping_mtime(v, "mass_kg = 1500.0", "mass_kg = 1900.0")
+    _edit_keeping_mtime(v, "mass_kg = 1153.3", "mass_kg = 1553.3")  # the body carries it
     f2 = tuned_gain(t)
     assert len(solves) == 2 and f2 == pytest.approx(0.2 * 1900.0) != f1
     _edit_keeping_mtime(t, "max_overshoot = 0.05", "max_overshoot = 0.04")
@@ -481,3 +482,18 @@ def test_event_outputs(tmp_path, capsys):
         r["events"]["start"]["uncontrolled"]["peak_abs_accel"])
     assert json.loads(str(ts["meta"]))["units"]["a_x"] == "m/s^2"
     assert (out / "event_start.png").stat().st_size > 0
+
+
+def test_the_summary_says_where_each_gain_comes_from():
+    from hevopt.strategies import DEFAULT_GAIN_SOURCE, default_gain_lines
+
+    rec = {"uncontrolled": SimpleNamespace(feedback_gain=None, description="steady"),
+           "compensation_feedback": SimpleNamespace(
+               feedback_gain=289.278, description="compensation plus transfer-path feedback "
+               "f = 289.278 N m s/rad (gains file results/gain-tuning/gains.json)"),
+           "feedback": SimpleNamespace(feedback_gain=275.1, description=f"f = 275.1 N m s/rad "
+                                       f"({DEFAULT_GAIN_SOURCE})")}
+    assert default_gain_lines(rec) == [
+        "  compensation_feedback: f = 289.278 N m s/rad, from the gains file "
+        "results/gain-tuning/gains.json",
+        f"  feedback: f = 275.1 N m s/rad, the {DEFAULT_GAIN_SOURCE}"]

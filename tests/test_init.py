@@ -72,7 +72,7 @@ def test_vehicle_option_names_the_file_to_edit(tmp_path):
     assert (tmp_path / "vehicle.toml").is_file()
     assert not (tmp_path / REFERENCE_VEHICLE_FILE).exists()
     assert 'vehicle = "vehicle.toml"' in problem.read_text()
-    assert load_problem(problem).vehicle.name == "reference-vehicle"
+    assert load_problem(problem).vehicle.name == "vehicle"  # the copy's own name
     assert main(["init", "analysis", "--out", str(tmp_path / "b.toml"), "--vehicle",
                  "my-car.toml"]) == 0
     assert 'vehicle = "my-car.toml"' in (tmp_path / "b.toml").read_text()
@@ -198,3 +198,15 @@ def test_commented_options_are_accepted_too(kind, tmp_path):
             load_problem(problem)
         except Exception as exc:  # noqa: BLE001 - say which line
             pytest.fail(f"{kind}: switching on {what!r}: {exc}")
+
+
+def test_a_vehicle_copy_to_edit_carries_its_own_name(tmp_path, monkeypatch):
+    """``--vehicle NAME`` is the user's car: its copy is named after the file, not the
+    reference (whose name the results would otherwise carry); the default copy keeps it."""
+    from hevopt.params import load_vehicle
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["init", "event", "--vehicle", "my-car.toml"]) == 0
+    assert load_vehicle(tmp_path / "my-car.toml").name == "my-car"
+    assert main(["init", "compare", "--out", "c.toml"]) == 0
+    assert load_vehicle(tmp_path / "reference-vehicle.toml").name == "reference-vehicle"

@@ -534,3 +534,29 @@ def test_gain_tuning_modules_stay_under_700_lines():
                  "evaluation.py", "discrete.py", "response.py", "requirements.py", "lmi.py"):
         n = len((root / name).read_text().splitlines())
         assert n <= 700, f"hevopt/{name}: {n} lines"
+
+
+def _tuning_at(tmp_path: Path, ts: float) -> Path:
+    p = tmp_path / f"ts{ts:g}.toml"
+    p.write_text(f'kind = "gain-tuning"\nvehicle = "{(PROBLEMS / "reference-vehicle.toml").as_posix()}"'
+                 f"\n[discrete]\nsample_time_s = {ts}\n")
+    return p
+
+
+def test_a_gain_the_sampled_loop_cannot_hold_is_no_solution(tmp_path, capsys):
+    """At 50 Hz with a period of delay the tuned f destabilises the loop: exit 3 with the
+    reason and nothing written (no gains.json of an unstable controller)."""
+    out = tmp_path / "out"
+    assert main(["solve", str(_tuning_at(tmp_path, 0.02)), "--out", str(out)]) == 3
+    err = capsys.readouterr().err
+    assert "unstable once sampled at Ts = 0.02 s" in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_the_headline_says_when_the_sampled_loop_misses_the_regions(tmp_path, capsys):
+    """At Ts = 1 s the sampled loop is stable but its poles leave the regions: the first line
+    says so, not only the line about the sampled loop."""
+    assert main(["solve", str(_tuning_at(tmp_path, 1.0)), "--out", str(tmp_path / "o"),
+                 "--no-figures"]) == 0
+    head = capsys.readouterr().out.splitlines()[0]
+    assert "lie in the requirements' regions" in head and "NOT once sampled at Ts = 1 s" in head

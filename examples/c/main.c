@@ -6,6 +6,7 @@
  *   hevopt solve problems/paper-gain-tuning.toml
  *   hevopt export c results/paper-gain-tuning/gains.json --out gen --prefix drive_ctrl
  *   cc -std=c99 -Wall -Wextra -Werror -pedantic -Igen examples/c/main.c gen/drive_ctrl.c -o damping
+ *   python examples/c/samples.py results/paper-gain-tuning/gains.json > samples.txt
  *   ./damping < samples.txt
  *
  * Each sample of the task, from sensors to motor commands:

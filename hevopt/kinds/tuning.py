@@ -459,6 +459,13 @@ def _result(problem: Problem, method: str, *, gains: Any, plot: dict[str, Any],
     each block is checked against its record's keys and types here)."""
     from ..results import to_jsonable
 
+    disc, gain = blocks["discrete"], blocks["gain"]
+    if not disc["stable"] and gain.get("objective") != "fixed":  # a fixed gain is evaluated
+        raise NoSolutionError(
+            f"the tuned gain makes the loop unstable once sampled at Ts = "
+            f"{disc['sample_time_s']:g} s with {disc['delay_samples']} sample(s) delay (a "
+            "closed-loop pole outside the unit circle): a shorter [discrete] sample_time_s "
+            "is needed")
     data = to_jsonable({"problem": problem.record(), "status": "solved", "method": method,
                         **blocks})
     return replace(TuningResult.from_json(data), gains=gains, plot=plot, source=problem)
@@ -583,9 +590,13 @@ def summary(result: TuningResult) -> str:
     rq = result.requirements
     asked = (f"overshoot at most {100 * rq.max_overshoot:.3g} %, settling at most "
              f"{rq.max_settling_time_s:.3g} s")
+    d = result.discrete
+    sampled = "" if d.requirements_met or not result.requirements_met else (
+        f", but NOT once sampled at Ts = {d.sample_time_s:g} s with {d.delay_samples} "
+        "sample(s) delay (below)")
     lines = [f"{result.problem.name}: gain-tuning ({result.method}), {result.status}; the "
-             f"closed-loop poles {'meet' if result.requirements_met else 'do NOT meet'} the "
-             f"requirements ({asked})"]
+             f"closed-loop poles {'lie' if result.requirements_met else 'do NOT lie'} in the "
+             f"requirements' regions ({asked}){sampled}"]
     if isinstance(g, FixedGainRecord):
         iv = g.feasible_interval
         where = (f"feasible f in [{iv[0]:.6g}, {iv[1]:.6g}]" if iv is not None
@@ -613,7 +624,6 @@ def summary(result: TuningResult) -> str:
     op = f"{ol.peak_hz:.4g} Hz" if ol.peak_hz is not None else "none"
     lines.append(f"  peak open {op} -> closed {where}; attenuation {cl.attenuation_db:.2f} dB")
     lines.append(_margins_line(cl.margins))
-    d = result.discrete
     dz = ", ".join(f"{p[0]:.5g}{p[1]:+.5g}j" for p in d.poles_z)
     lines.append(f"  at Ts = {d.sample_time_s:g} s with {d.delay_samples} sample(s) delay: "
                  f"z = {dz}; requirements {'still met' if d.requirements_met else 'NOT met'}")

@@ -61,7 +61,7 @@ left for another local optimum, as a start from the point alone does, 90 and 73)
 
 _RESOLVE: tuple[dict[str, Any], ...] = (
     {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-4,
-     "warm_start_mult_bound_push": 1e-4, "mu_init": 1e-4, "max_iter": 25},
+     "warm_start_mult_bound_push": 1e-4, "mu_init": 1e-4, "max_iter": 15},
     {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-3,
      "warm_start_mult_bound_push": 1e-3, "mu_init": 1e-3, "max_iter": 25},
 )
@@ -72,7 +72,9 @@ the pushes and the first barrier parameter, 46 with 1e-3, 42 with 1e-6, 28 with 
 1650 kg, 8600 took 88 with 1e-4 and 5 with 1e-3. A start that needs more than ``max_iter``
 has left the nominal's neighbourhood: the next options, then the cold solve. (A continuation
 through a vehicle half-way, tried second instead, rescued fewer: 4 of 8 fleet-ocp.toml cars
-warm against 6.)"""
+warm against 6.) From the nearest anchor (:mod:`hevopt.ocp.warm`) the first solves that
+converged took 2-11 iterations (8 cars), so the first options stop at 15: a start that fails
+costs 15 iterations, not 25."""
 
 
 def _collocation_coefficients(d: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -4,38 +4,103 @@
 numbers are NLP parameters) built once, and the nominal vehicle's solution with the primal
 and multipliers of its first solve. :meth:`OCPResolver.solve` solves the same OCP for another
 vehicle on that NLP (nothing rebuilt, nothing compiled): its first solve starts from the
-nominal solution and multipliers with IPOPT's warm start, the polish follows as in a cold solve
-(:func:`hevopt.ocp.solve_event_ocp`), and the solution is checked as a cold one is (the
-solver's status; the caller re-simulates it with :func:`hevopt.ocp.resimulate` on the NLP
-returned beside it). A warm start that needs more iterations than its options allow has left
-the nominal's neighbourhood: it is tried again with larger bound pushes and first barrier
-parameter (:data:`hevopt.ocp.transcription._RESOLVE`, in turn); when those fail too, the sample
-is solved cold on the same NLP (from the compensation strategy); when the vehicle differs in
-what the NLP folds in (its engine, gear ratios, the event's timing), on an NLP built for it.
-``stats["resolve"]`` of the solution records which, and why.
+solution and multipliers of the nearest *anchor* with IPOPT's warm start, the polish follows
+as in a cold solve (:func:`hevopt.ocp.solve_event_ocp`), and the solution is checked as a cold
+one is (the solver's status; the caller re-simulates it with :func:`hevopt.ocp.resimulate` on
+the NLP returned beside it).
+
+Anchors. How many iterations a warm start needs grows with how far the car is from the
+solution it starts from, mostly in mass: on ``crank-ocp.toml`` at N = 1000, cars within a few
+percent of the nominal's mass took 10 iterations, 5-20 % heavier ones 24-127 or fell back to a
+cold solve (``benchmarks/bench_study.py``). The resolver therefore keeps a lattice of anchors:
+the nominal vehicle with its numbers :data:`ANCHOR_KEYS` (its mass) scaled by ``1 + k step``
+(:data:`ANCHOR_STEP`, ``k`` an integer per key), each solved once per worker when a car first
+needs it, from its neighbour towards the nominal, and a car starts from the anchor nearest to
+it. An anchor's solution depends only on ``k``, a car's only on the car and its anchor, so the
+results do not depend on the order the samples arrive in, nor on how many workers share them.
+
+Fallbacks. A warm start that needs more iterations than its options allow has left the
+anchor's neighbourhood: it is tried again with larger bound pushes and first barrier parameter
+(:data:`hevopt.ocp.transcription._RESOLVE`, in turn), then from the anchor's neighbour towards
+the nominal; when those fail too, the sample is solved cold on the same NLP (from the
+compensation strategy); when the vehicle differs in what the NLP folds in (its engine, gear
+ratios, the event's timing), on an NLP built for it. After each re-solve the C heap's free
+pages are handed back to the system (a worker's memory stays flat).
+``stats["resolve"]`` of the solution records which, and why, its anchor and what the anchors
+solved for it cost.
 
 A study's worker keeps one resolver per base problem (:func:`hevopt.study.execute.worker_context`).
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import time
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
+from ..errors import NoSolutionError
 from .phases import OCPSolveError, solve_phases, total_iterations
-from .solve import OCPSolution, solve_event_ocp
+from .solve import OCPSolution, WarmStart, solve_event_ocp
 from .transcription import _RESOLVE, EventNLP, build_event_nlp
 
 if TYPE_CHECKING:
     from ..simulate import EventSetup
     from .problem import TorqueOCP, Transcription
 
-__all__ = ["BUILD_COUNT", "OCPResolver"]
+__all__ = ["ANCHOR_KEYS", "ANCHOR_STEP", "BUILD_COUNT", "MAX_ANCHOR", "Anchor", "OCPResolver"]
 
 BUILD_COUNT = {"parametric": 0, "rebuilt": 0}
 """NLPs this process built for resolvers: the parametric ones, and the ones a vehicle of
 another structure needed (the tests count them)."""
+
+ANCHOR_STEP = 1.0 / 15.0
+"""Relative step of the anchor lattice (100 kg on the 1500 kg reference car): a car is at most
+3.3 % of the nominal mass from its anchor (docs/speed.md has the steps measured)."""
+
+ANCHOR_KEYS: tuple[str, ...] = ("mass_kg",)
+"""The vehicle's numbers (:meth:`hevopt.params.VehicleParams.with_changes` names) the anchors
+span. The mass: what moves a re-solve's iterations most. Spanning the half-shaft stiffness too
+(``("mass_kg", "k_Ds")``, filled as cars need it; measured with 100 kg steps) took the median
+on the benchmark's 8 cars from 10 to 7 iterations at N = 1000, but solved 10 anchors instead
+of 5 (316 iterations against 181) and on the tests' small problem it gained nothing (median
+6.5 either way, one car 9 -> 13): not the default (docs/speed.md)."""
+
+MAX_ANCHOR = 6
+"""Anchors at most this many steps from the nominal (+/-40 % of its mass); a car further away
+starts from the outermost one."""
+
+
+@dataclass(frozen=True)
+class Anchor:
+    """A solved vehicle a re-solve starts from: the nominal with its mass scaled.
+
+    Attributes
+    ----------
+    index
+        ``k`` of the lattice, one integer per key of :data:`ANCHOR_KEYS` (all 0: the
+        nominal).
+    values
+        Its numbers, by key.
+    solution
+        Its solution (``solution.start``: the first solve's primal and multipliers).
+    iterations
+        What solving it cost (0 for the nominal, solved when the resolver was built).
+    mode
+        How it was solved: ``nominal``, ``warm`` (from its neighbour) or ``cold``.
+    """
+
+    index: tuple[int, ...]
+    values: dict[str, float]
+    solution: OCPSolution
+    iterations: int
+    mode: str
+
+    @property
+    def start(self) -> WarmStart:
+        assert self.solution.start is not None
+        return self.solution.start
 
 
 @dataclass
@@ -49,7 +114,14 @@ class OCPResolver:
     nlp
         The parametric NLP, built on the nominal vehicle.
     nominal
-        The nominal vehicle's solution (solved cold), the warm start of every re-solve.
+        The nominal vehicle's solution (solved cold), the anchor ``k = 0``.
+    anchor_step
+        Relative step of the anchors (:data:`ANCHOR_STEP`); 0 starts every car from the
+        nominal alone.
+    anchor_keys
+        The numbers the anchors span (:data:`ANCHOR_KEYS`).
+    anchors
+        The anchors solved so far, by index.
     solves
         Re-solves so far by how they went (``warm``, ``cold``, ``rebuilt``).
     """
@@ -58,11 +130,28 @@ class OCPResolver:
     transcription: Transcription
     nlp: EventNLP
     nominal: OCPSolution
+    anchor_step: float = ANCHOR_STEP
+    anchor_keys: tuple[str, ...] = ANCHOR_KEYS
+    anchors: dict[tuple[int, ...], Anchor] = field(default_factory=dict)
     solves: dict[str, int] = field(default_factory=lambda: {"warm": 0, "cold": 0,
                                                              "rebuilt": 0})
 
+    def __post_init__(self) -> None:
+        zero = self._zero
+        if zero not in self.anchors:
+            v = self.nlp.setup.vehicle
+            self.anchors[zero] = Anchor(index=zero, values={k: _leaf(v, k) for k in
+                                                            self.anchor_keys},
+                                        solution=self.nominal, iterations=0, mode="nominal")
+
+    @property
+    def _zero(self) -> tuple[int, ...]:
+        return (0,) * len(self.anchor_keys)
+
     @classmethod
-    def build(cls, ocp: TorqueOCP, setup: EventSetup, tr: Transcription) -> OCPResolver:
+    def build(cls, ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
+              anchor_step: float = ANCHOR_STEP,
+              anchor_keys: tuple[str, ...] = ANCHOR_KEYS) -> OCPResolver:
         """Build the parametric NLP on ``setup`` (nominal vehicle) and solve it there.
 
         Raises
@@ -73,7 +162,8 @@ class OCPResolver:
         nlp = build_event_nlp(ocp, setup, tr, parametric=True)
         BUILD_COUNT["parametric"] += 1
         nominal = solve_event_ocp(ocp, setup, tr, nlp=nlp)
-        return cls(ocp=ocp, transcription=tr, nlp=nlp, nominal=nominal)
+        return cls(ocp=ocp, transcription=tr, nlp=nlp, nominal=nominal,
+                   anchor_step=anchor_step, anchor_keys=anchor_keys)
 
     def serves(self, ocp: TorqueOCP, tr: Transcription) -> bool:
         """Whether this resolver solves ``ocp`` with ``tr`` (else build another)."""
@@ -87,6 +177,91 @@ class OCPResolver:
         except ValueError as exc:
             BUILD_COUNT["rebuilt"] += 1
             return build_event_nlp(self.ocp, setup, self.transcription), str(exc)
+
+    # -- anchors ------------------------------------------------------------------------------
+    def anchor_index(self, vehicle: Any) -> tuple[int, ...]:
+        """The index of the anchor nearest to ``vehicle`` (:class:`hevopt.params.VehicleParams`)."""
+        if self.anchor_step <= 0:
+            return self._zero
+        ref = self.anchors[self._zero].values
+        return tuple(max(-MAX_ANCHOR, min(MAX_ANCHOR, int(round(
+            (_leaf(vehicle, k) / ref[k] - 1.0) / self.anchor_step)))) for k in self.anchor_keys)
+
+    def anchor(self, index: tuple[int, ...]) -> tuple[Anchor, int]:
+        """Anchor ``index`` (solved now, with those between it and the nominal, when missing)
+        and the iterations that solving took here. Its neighbour towards the nominal, which it
+        starts from, has the last non-zero entry of ``index`` one step closer to 0."""
+        if index in self.anchors:
+            return self.anchors[index], 0
+        parent = self._parent(index)
+        assert parent is not None  # the nominal is always there
+        prev, spent = self.anchor(parent)
+        ref = self.anchors[self._zero].values
+        values = {k: ref[k] * (1.0 + j * self.anchor_step)
+                  for k, j in zip(self.anchor_keys, index, strict=True)}
+        setup = self._anchor_setup(values)
+        nlp = self.nlp.for_setup(setup)
+        try:
+            sol, mode, its, _ = self._warm_or_cold(setup, nlp, prev.start)
+            anchor = Anchor(index=index, values=values, solution=sol, iterations=its, mode=mode)
+        except NoSolutionError:
+            # no solution there: its cars start from the neighbour
+            anchor = replace(prev, index=index)
+            its = 0
+        self.anchors[index] = anchor
+        return anchor, spent + its
+
+    def _anchor_setup(self, values: dict[str, float]) -> EventSetup:
+        from ..simulate import event_setup
+
+        base = self.nlp.setup
+        return event_setup(base.spec, base.vehicle.with_changes(**values))
+
+    # -- solving ------------------------------------------------------------------------------
+    def _warm_or_cold(self, setup: EventSetup, nlp: EventNLP, start: WarmStart,
+                      progress: bool = False, fallback: WarmStart | None = None
+                      ) -> tuple[OCPSolution, str, int, dict[str, Any]]:
+        """Warm starts from ``start`` with the options of :data:`_RESOLVE` in turn, then from
+        ``fallback`` (with the first options), then the cold solve; the solution, the mode,
+        every iteration spent, and what to record."""
+        failed: list[str] = []
+        spent = 0
+        info: dict[str, Any] = {}
+        attempts = [(start, k) for k in range(len(_RESOLVE))]
+        if fallback is not None:
+            attempts.append((fallback, 0))
+        for n, (begin, k) in enumerate(attempts):
+            try:
+                sol = solve_event_ocp(self.ocp, setup, self.transcription, nlp=nlp,
+                                      progress=progress, start=begin, resolve=k)
+                spent += sol.iterations
+                if n == len(_RESOLVE):
+                    info["start"] = "the anchor's neighbour towards the nominal"
+                break
+            except OCPSolveError as exc:
+                failed.append(str(exc.solver_status))
+                spent += total_iterations(exc.phases)
+        else:
+            # a warm start that fails says nothing about the sample: the cold solve decides
+            info["reason"] = f"the warm starts failed ({', '.join(failed)})"
+            info["warm_attempts"], info["warm_iterations"] = failed, spent
+            sol = solve_event_ocp(self.ocp, setup, self.transcription, nlp=nlp,
+                                  progress=progress)
+            return sol, "cold", spent + sol.iterations, info
+        if failed:
+            info["warm_attempts"] = failed
+        info["warm_iterations"] = spent
+        return sol, "warm", spent, info
+
+    def _parent(self, index: tuple[int, ...]) -> tuple[int, ...] | None:
+        """The anchor ``index`` starts from: its last non-zero entry one step closer to 0
+        (``None`` for the nominal)."""
+        if not any(index):
+            return None
+        i = max(j for j, k in enumerate(index) if k)
+        parent = list(index)
+        parent[i] -= 1 if index[i] > 0 else -1
+        return tuple(parent)
 
     def solve(self, setup: EventSetup, *, nlp: EventNLP | None = None,
               progress: bool = False) -> tuple[OCPSolution, EventNLP]:
@@ -110,34 +285,53 @@ class OCPResolver:
                                   progress=progress)
             mode = "rebuilt"
             info["reason"] = reason or "the NLP folds its vehicle in"
+            info["iterations"] = sol.iterations
         else:
-            failed: list[str] = []
-            spent = 0
-            sol = None
-            for k in range(len(_RESOLVE)):
-                try:
-                    sol = solve_event_ocp(self.ocp, setup, self.transcription, nlp=nlp,
-                                          progress=progress, start=self.nominal.start,
-                                          resolve=k)
-                    spent += sol.iterations
-                    break
-                except OCPSolveError as exc:
-                    failed.append(str(exc.solver_status))
-                    spent += total_iterations(exc.phases)
-            mode = "warm"
-            if failed:
-                info["warm_attempts"] = failed
-            info["warm_iterations"] = spent
-            if sol is None:
-                # a warm start that fails says nothing about the sample: the cold solve decides
-                info["reason"] = f"the warm starts failed ({', '.join(failed)})"
-                sol = solve_event_ocp(self.ocp, setup, self.transcription, nlp=nlp,
-                                      progress=progress)
-                mode = "cold"
+            ta = time.perf_counter()
+            anchor, anchor_its = self.anchor(self.anchor_index(setup.vehicle))
+            info.update(anchor={"index": list(anchor.index), **anchor.values},
+                        anchor_iterations=anchor_its,
+                        anchor_wall_time_s=time.perf_counter() - ta)
+            parent = self._parent(anchor.index)
+            sol, mode, its, more = self._warm_or_cold(
+                setup, nlp, anchor.start, progress,
+                fallback=None if parent is None else self.anchors[parent].start)
+            info.update(more)
+            # every solver run for this vehicle: the failed warm starts and the one that
+            # counts (the anchors it needed apart, in anchor_iterations)
+            info["iterations"] = its
         self.solves[mode] += 1
         info.update(mode=mode, wall_time_s=time.perf_counter() - t0)
-        # every solver run for this vehicle: the failed warm starts and the one that counts
-        info["iterations"] = (info["warm_iterations"] if mode == "warm"
-                              else info.get("warm_iterations", 0) + sol.iterations)
         info["phases"] = [p["phase"] for p in solve_phases(sol.stats)]
+        _release_freed_memory()
         return replace(sol, stats={**sol.stats, "resolve": info}), nlp
+
+
+def _leaf(vehicle: Any, name: str) -> float:
+    """A named number of a vehicle (as :meth:`hevopt.params.VehicleParams.with_changes`
+    names them)."""
+    for group in (vehicle.gear_set, vehicle.inertia, vehicle.compliance, vehicle.engine):
+        if name in group.__dataclass_fields__:
+            return float(getattr(group, name))
+    raise KeyError(f"no vehicle parameter named {name!r}")
+
+
+def _libc() -> Any:
+    name = ctypes.util.find_library("c")
+    try:
+        lib = ctypes.CDLL(name) if name else None
+    except OSError:  # pragma: no cover - no C library to load
+        return None
+    return lib if lib is not None and hasattr(lib, "malloc_trim") else None
+
+
+_LIBC = _libc()
+
+
+def _release_freed_memory() -> None:
+    """Hand the heap's free pages back to the system (glibc's ``malloc_trim``): each solve's
+    factorisation work space is freed but kept by the allocator, so a worker's resident memory
+    stayed at the high-water mark of its largest solves (the anchors', the cold ones): 50 MB
+    less at N = 1000 with this (docs/speed.md)."""
+    if _LIBC is not None:
+        _LIBC.malloc_trim(0)
