@@ -531,18 +531,25 @@ class Table:
             raise self.error(name, v, f"an integer of magnitude <= {MAX_MAGNITUDE:g} is expected")
         return v
 
+    def _declared_choices(self, getter: str, name: str, default: Any,
+                          choices: Iterable[str] | None, max_length: int, limit: int
+                          ) -> tuple[Any, list[str] | None, int]:
+        """:meth:`_declared` for the string getters (``limit``: their usual ``max_length``,
+        recorded as none given), and the call recorded."""
+        given = None if choices is None else list(choices)  # once: it may be an iterator
+        default, b = self._declared(name, default, {
+            "choices": given, "max_length": None if max_length == limit else max_length})
+        length = limit if b["max_length"] is None else b["max_length"]
+        self._record(getter, name, default, choices=b["choices"],
+                     max_length=None if length == limit else length)
+        return default, b["choices"], length
+
     def string(self, name: str, default: Any = _MISSING, *, choices: Iterable[str] | None = None,
                max_length: int = MAX_STRING_CHARS) -> str:
         """A string of at most ``max_length`` characters, without NUL, optionally one of
         ``choices``."""
-        choices = None if choices is None else list(choices)  # once: it may be an iterator
-        default, b = self._declared(name, default, {
-            "choices": choices, "max_length": None if max_length == MAX_STRING_CHARS
-            else max_length})
-        choices = b["choices"]
-        max_length = MAX_STRING_CHARS if b["max_length"] is None else b["max_length"]
-        self._record("string", name, default, choices=choices,
-                     max_length=None if max_length == MAX_STRING_CHARS else max_length)
+        default, choices, max_length = self._declared_choices(
+            "string", name, default, choices, max_length, MAX_STRING_CHARS)
         v = self._raw(name, default)
         if v is default and default is not _MISSING:
             return v
@@ -624,14 +631,8 @@ class Table:
     def strings(self, name: str, default: Any = _MISSING, *, choices: Iterable[str] | None = None,
                 max_length: int = MAX_LIST_LENGTH) -> tuple[str, ...]:
         """A list of at most ``max_length`` strings (each as :meth:`string`)."""
-        choices = None if choices is None else list(choices)  # once: it may be an iterator
-        default, b = self._declared(name, default, {
-            "choices": choices, "max_length": None if max_length == MAX_LIST_LENGTH
-            else max_length})
-        choices = b["choices"]
-        max_length = MAX_LIST_LENGTH if b["max_length"] is None else b["max_length"]
-        self._record("strings", name, default, choices=choices,
-                     max_length=None if max_length == MAX_LIST_LENGTH else max_length)
+        default, choices, max_length = self._declared_choices(
+            "strings", name, default, choices, max_length, MAX_LIST_LENGTH)
         v = self._raw(name, default)
         if v is default and default is not _MISSING:
             return v

@@ -8,8 +8,10 @@ the baseline present. A torque OCP's numbers depend on the solver's path, so for
 (and for the optimal-control strategies of a comparison) only the objectives and the peak
 accelerations are compared, to IPOPT's tolerance.
 
-Record anew (only when a change of numbers is intended, and say why in the commit)::
+Record anew (only when a change of numbers is intended, and say why in the commit), with the
+BLAS settings the suite runs on (tests/conftest.py)::
 
+    OPENBLAS_CORETYPE=Haswell OPENBLAS_NUM_THREADS=1 hevopt solve problems/X.toml --out OUT_DIR
     python tests/catalogue_baseline.py OUT_DIR...   # folders written by `hevopt solve`
 """
 

@@ -127,10 +127,12 @@ def test_the_static_scan_finds_a_key_of_a_branch():
 
 
 def test_strategies_declared_are_the_registry():
+    from hevopt import strategies
     from hevopt.problem import KINDS
-    from hevopt.strategies import known_strategies
 
-    assert set(STRATEGIES) == set(known_strategies())
+    # strategies other tests registered at run time in this process are not the files' keys
+    built_in = set(strategies.known_strategies()) - set(strategies._RUNTIME)
+    assert set(STRATEGIES) == built_in
     assert KIND_NAMES == tuple(KINDS)
 
 
