@@ -118,16 +118,24 @@ def read_input_text(path: str | Path, format_name: str) -> str:
 
 
 @contextlib.contextmanager
+def _collecting(var: contextvars.ContextVar[list[Any] | None]) -> Iterator[list[Any]]:
+    """Within the block, ``var`` holds a list the code it records appends to."""
+    items: list[Any] = []
+    token = var.set(items)
+    try:
+        yield items
+    finally:
+        var.reset(token)
+
+
+@contextlib.contextmanager
 def recording_reads() -> Iterator[list[Path]]:
     """Within the block, every file passed to :func:`read_input_bytes`, in order, once each."""
-    files: list[Path] = []
-    token = _READS.set(files)
-    try:
-        yield files
-    finally:
-        _READS.reset(token)
-        unique = list(dict.fromkeys(files))
-        files[:] = unique
+    with _collecting(_READS) as files:
+        try:
+            yield files
+        finally:
+            files[:] = list(dict.fromkeys(files))
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
@@ -261,12 +269,8 @@ key (``if t.has(k): t.number(k)``: the key is optional, its default is the parse
 def recording_getters() -> Iterator[list[GetterCall]]:
     """Within the block, every getter call of every :class:`Table` (for the key reference's
     check that each key a parser reads is declared with its type, default and bounds)."""
-    calls: list[GetterCall] = []
-    token = _GETTERS.set(calls)
-    try:
+    with _collecting(_GETTERS) as calls:
         yield calls
-    finally:
-        _GETTERS.reset(token)
 
 
 _INDEX = re.compile(r"\[\d+\]")
@@ -347,14 +351,11 @@ class _Failed(Exception):
 def _parse_recording(data: dict[str, Any], parse: Callable[[dict[str, Any]], _T]
                      ) -> tuple[_T, list[Table]]:
     """``parse(data)`` and the tables it made; a :class:`ProblemError` comes as :class:`_Failed`."""
-    tables: list[Table] = []
-    token = _TABLES.set(tables)
-    try:
-        return parse(data), tables
-    except ProblemError as exc:
-        raise _Failed(exc, tables) from None
-    finally:
-        _TABLES.reset(token)
+    with _collecting(_TABLES) as tables:
+        try:
+            return parse(data), tables
+        except ProblemError as exc:
+            raise _Failed(exc, tables) from None
 
 
 def _dicts(root: Any) -> Iterator[dict[str, Any]]:

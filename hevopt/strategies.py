@@ -58,7 +58,7 @@ __all__ = [
     "FeedbackOptions",
     "FeedforwardTable",
     "default_gain",
-    "default_gain_lines",
+    "gain_lines",
     "default_gain_on",
     "known_strategies",
     "parse_feedback_gain",
@@ -272,7 +272,7 @@ def default_gain_on(vehicle: Any) -> FeedbackOptions:
     return FeedbackOptions(gain_f=None, source=DEFAULT_GAIN_SOURCE, problem=problem)
 
 
-def default_gain_lines(strategies: Mapping[str, Any]) -> list[str]:
+def gain_lines(strategies: Mapping[str, Any]) -> list[str]:
     """Summary lines giving each feedback strategy's gain f and where it comes from (the
     source a gain's description ends with: the problem file, a gains file, a gain-tuning
     problem or the default tuning); ``strategies``: name ->

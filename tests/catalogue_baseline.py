@@ -66,10 +66,6 @@ RENAMED: dict[str, tuple[tuple[str, str], ...]] = {
 REWORDED = {"chain_check.note"}
 """Free-text notes whose wording was changed on purpose (they named another vehicle's modes)."""
 
-REWORDED_RULE = re.compile(r"^targets(_observer)?\.[^.]+(\.[^.]+)?\.rule$")
-"""A target's rule in words: the limits are now the problem file's ``[targets]``, and the rule
-names their numbers (the verdict, ``met``, is still compared)."""
-
 SOLVER_STATUS = re.compile(r"^(ocp|ocp\.phases\[\d+\](\.points\[\d+\])?|pareto\[\d+\]|gain\.nlp)"
                            r"\.status$")
 """Where a torque-OCP result (or a gain-tuning result's NLP) had the solver's own word under
@@ -208,7 +204,6 @@ def differences(baseline: dict[str, Any], new: dict[str, Any]) -> list[str]:
     for path, want in _leaves(_pole_sets(strip(baseline))):
         is_ocp = ocp_kind or bool(OCP_PATH.search(path))
         if (is_ocp and not OCP_COMPARED.search(path)) or path in REWORDED \
-                or REWORDED_RULE.match(path) \
                 or SOLVER_STATUS.match(path):
             continue
         key = path

@@ -485,7 +485,7 @@ def test_event_outputs(tmp_path, capsys):
 
 
 def test_the_summary_says_where_each_gain_comes_from():
-    from hevopt.strategies import DEFAULT_GAIN_SOURCE, default_gain_lines
+    from hevopt.strategies import DEFAULT_GAIN_SOURCE, gain_lines
 
     rec = {"uncontrolled": SimpleNamespace(feedback_gain=None, description="steady"),
            "compensation_feedback": SimpleNamespace(
@@ -493,7 +493,7 @@ def test_the_summary_says_where_each_gain_comes_from():
                "f = 289.278 N m s/rad (gains file results/gain-tuning/gains.json)"),
            "feedback": SimpleNamespace(feedback_gain=275.1, description=f"f = 275.1 N m s/rad "
                                        f"({DEFAULT_GAIN_SOURCE})")}
-    assert default_gain_lines(rec) == [
+    assert gain_lines(rec) == [
         "  compensation_feedback: f = 289.278 N m s/rad, from the gains file "
         "results/gain-tuning/gains.json",
         f"  feedback: f = 275.1 N m s/rad, the {DEFAULT_GAIN_SOURCE}"]

@@ -84,7 +84,7 @@ from ..records import ProblemRecord, Record, Status, attachment, omit_none
 from ..results import atomic_write
 from ..sensors import IDEAL, SensorSet
 from ..simulate import EVENTS, EventRun, EventSpec, PlantPerturbation
-from ..strategies import default_gain_lines, known_strategies, strategy_kind
+from ..strategies import gain_lines, known_strategies, strategy_kind
 from ..vehicle_analysis import parse_plant
 from .event_observer import (
     LmiCheck,
@@ -161,8 +161,8 @@ class EventProblemSpec:
             out["plant"] = {"kind": self.plant.kind, "fixed": list(self.plant.fixed)}
         if not self.sensors.ideal:
             out["sensors"] = self.sensors.to_dict()
-        if self.targets.to_dict():
-            out["targets"] = self.targets.to_dict()
+        if targets := self.targets.to_dict():
+            out["targets"] = targets
         return out
 
 
@@ -608,7 +608,7 @@ def summary(result: EventResult) -> str:
              + ")"]
     lines += metrics_table(result)
     lines += _path_lines(result)
-    lines += default_gain_lines(result.strategies)
+    lines += gain_lines(result.strategies)
     labels: list[str] = []
     for by in result.robustness.values():
         for by_label in by.values():

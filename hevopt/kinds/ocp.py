@@ -78,7 +78,7 @@ from ..results import atomic_write
 from ..simulate import EVENTS, EventRun, EventSetup, EventSpec, PlantPerturbation
 from ..strategies import (
     Strategy,
-    default_gain_lines,
+    gain_lines,
     known_strategies,
     parse_feedback_gain,
     strategy_kind,
@@ -144,7 +144,7 @@ class OCPProblemSpec:
                 "strategies": list(self.strategies),
                 "robustness": [p.to_dict() for p in self.perturbations],
                 "pareto_crank_times_s": list(self.pareto_crank_times_s)} | (
-                    {"targets": self.targets.to_dict()} if self.targets.to_dict() else {})
+                    {"targets": targets} if (targets := self.targets.to_dict()) else {})
 
 
 def parse(t: Table, ctx: ProblemContext) -> OCPProblemSpec:
@@ -577,7 +577,7 @@ def summary(result: OCPResult) -> str:
                      f"{m.rms_accel:6.4f} {m.vdv:6.4f} {m.peak_jerk:6.2f} "
                      f"{_fmt(m.duration_s, '5.2f')} {m.mg1_peak_power_w / 1e3:6.1f} "
                      f"{m.battery_peak_power_w / 1e3:6.1f} {m.mg1_energy_j / 1e3:6.2f}")
-    lines += default_gain_lines(result.strategies)
+    lines += gain_lines(result.strategies)
     robustness = result.robustness[result.event]
     labels = list(next(iter(robustness.values())))
     if len(labels) > 1:
