@@ -201,6 +201,10 @@ class StageNLP:
         grad_lag = ca.vertcat(ca.vec(gLm), gLN) + shift
         nlp = {"x": V, "p": P, "f": f, "g": g}
         o = dict(opts)
+        # the parameters' multipliers are never read; CasADi would compute them after every
+        # solve by reverse AD through the stage functions on its virtual machine: 0.1 s a
+        # call at N = 1000, a quarter of a two-iteration warm re-solve (docs/speed.md)
+        o.setdefault("calc_lam_p", False)
         if solver == "ipopt":
             hess = self._block_diag(self.Hu_sp, self.HNu_sp, Hum, HNu)
             o["cache"] = {

@@ -77,7 +77,8 @@ def test_a_warm_resolve_is_the_answer_of_the_cars_own_nlp(robust_start):
     # same start: objective within 1e-6 relative, the same cranking time and iterations
     own = build_event_nlp(ocp, car_setup, tr)
     anchor = resolver.anchors[tuple(info["anchor"]["index"])]
-    again = solve_event_ocp(ocp, car_setup, tr, nlp=own, start=anchor.start)
+    start = anchor.start_for(bool(resolver.polished_start))
+    again = solve_event_ocp(ocp, car_setup, tr, nlp=own, start=start)
     assert again.objective == pytest.approx(sol.objective, rel=1e-6)
     assert again.crank_time_s == pytest.approx(sol.crank_time_s)
     assert again.iterations == sol.iterations
@@ -141,7 +142,7 @@ def test_a_failed_warm_start_falls_back_to_the_cold_solve(robust_start, monkeypa
 
     for opts in tr_mod._RESOLVE:
         monkeypatch.setitem(opts, "max_iter", 1)
-    keys = [(False, k) for k in range(len(tr_mod._RESOLVE))]
+    keys = [(False, k, False) for k in range(len(tr_mod._RESOLVE))]
     for k in keys:
         nlp._warm_solvers.pop(k, None)
     try:
@@ -280,7 +281,8 @@ def test_a_heavier_car_re_solves_from_its_anchor_in_fewer_iterations(robust_star
     # still the car's own optimum: its own NLP from the same start (the anchor's)
     anchor = fresh.anchors[(2,)]
     own = build_event_nlp(ocp, heavy, tr)
-    again = solve_event_ocp(ocp, heavy, tr, nlp=own, start=anchor.start)
+    start = anchor.start_for(bool(fresh.polished_start))
+    again = solve_event_ocp(ocp, heavy, tr, nlp=own, start=start)
     assert again.objective == pytest.approx(near.objective, rel=1e-6)
     assert again.iterations == near.iterations
 
@@ -294,3 +296,53 @@ def test_re_solves_do_not_depend_on_the_order_of_the_samples(robust_start):
     a = [one.solve(c)[0].objective for c in cars]
     b = [two.solve(c)[0].objective for c in reversed(cars)][::-1]
     assert a == pytest.approx(b, rel=1e-9)
+
+
+def test_the_start_is_chosen_by_how_far_the_nominal_polish_moved_its_nodes(robust_start):
+    _, ocp, _, resolver = robust_start
+    # the small start: the middle of [0.15, 0.25] s is 100 intervals of 2 ms, the solution's
+    # 0.182 s is 91: 10 %, under the threshold, so its cars start from the first solves
+    assert resolver.nominal.polished.T_c == pytest.approx(resolver.nominal.crank_time_s)
+    shift = warm_mod.polish_shift(resolver.nlp, ocp, resolver.nominal)
+    assert shift == pytest.approx(9 / 91)
+    assert shift < warm_mod.POLISHED_START_SHIFT and resolver.polished_start is False
+    anchor = resolver.anchors[(0,)]
+    assert anchor.start_for(False) is anchor.start
+    assert anchor.start_for(True) is resolver.nominal.polished
+    # a given cranking time has nothing to polish: no polished solution, no shift
+    fixed = replace(ocp, crank_time_s=(0.2, 0.2))
+    assert warm_mod.polish_shift(resolver.nlp, fixed, resolver.nominal) == 0.0
+
+
+@pytest.mark.slow  # about 15 s: the nominal and a car from polished solutions, N = 150
+def test_a_re_solve_from_a_polished_anchor_keeps_its_nodes(robust_start):
+    problem, ocp, setup, resolver = robust_start
+    tr = problem.spec.transcription
+    polished = OCPResolver(ocp=ocp, transcription=tr, nlp=resolver.nlp,
+                           nominal=resolver.nominal, polished_start=True)
+    # the nominal from its own polished solution: the free-time solve on the grid of its
+    # cranking time (91 intervals of 2 ms), where it already is; back to the same plan
+    same, _ = polished.solve(setup)
+    first = same.stats["first_solve"]
+    assert same.stats["resolve"]["mode"] == "warm" and not same.stats["resolve"].get(
+        "warm_attempts")
+    assert same.crank_time_s == pytest.approx(resolver.nominal.crank_time_s)
+    assert same.objective == pytest.approx(resolver.nominal.objective, rel=1e-3)
+    assert first["iterations"] <= 5
+    # a car: the answer of its own NLP from the same (polished) start
+    car = event_setup(problem.spec.event, _car(1590.0, 8100.0))
+    sol, _ = polished.solve(car)
+    assert not sol.stats["resolve"].get("warm_attempts")  # the first options: resolve=0
+    anchor = polished.anchors[tuple(sol.stats["resolve"]["anchor"]["index"])]
+    own = build_event_nlp(ocp, car, tr)
+    again = solve_event_ocp(ocp, car, tr, nlp=own, start=anchor.start_for(True))
+    assert again.objective == pytest.approx(sol.objective, rel=1e-6)
+    assert again.crank_time_s == pytest.approx(sol.crank_time_s)
+
+
+def test_re_solves_use_their_own_linear_solver_options_and_cold_solves_mumps_defaults():
+    import hevopt.ocp.transcription as tr_mod
+
+    for opts in tr_mod._RESOLVE:
+        assert opts.items() >= tr_mod._RESOLVE_LINEAR.items()
+    assert not set(tr_mod._WARM_START) & set(tr_mod._RESOLVE_LINEAR)

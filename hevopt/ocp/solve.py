@@ -34,15 +34,17 @@ __all__ = ["SOLVER_SUCCESS", "OCPSolution", "WarmStart", "solve_event_ocp"]
 
 @dataclass(frozen=True)
 class WarmStart:
-    """A first solve's primal and multipliers (scaled, as the NLP holds them), from which a
+    """A solve's primal and multipliers (scaled, as the NLP holds them), from which a
     parametric NLP's solve for another vehicle starts (:mod:`hevopt.ocp.warm`).
 
-    ``n_var``, ``n_con`` and ``free`` say which NLP layout they belong to."""
+    ``free`` says which NLP layout they belong to. ``T_c``: set when they are a polished
+    solution, on the controller grid of that cranking time (s)."""
 
     v: np.ndarray
     lam_x: np.ndarray
     lam_g: np.ndarray
     free: bool
+    T_c: float | None = None
 
 
 @dataclass(frozen=True)
@@ -75,6 +77,9 @@ class OCPSolution:
         Free-time solve, polish, warm start and the binding constraints.
     start
         The first solve's primal and multipliers (:class:`WarmStart`; not in the JSON form).
+    polished
+        With a free cranking time, the polish's primal and multipliers on the controller grid
+        (:class:`WarmStart` with its ``T_c``; not in the JSON form).
     """
 
     ocp: TorqueOCP
@@ -93,6 +98,7 @@ class OCPSolution:
     outputs: Mapping[str, np.ndarray]
     stats: Mapping[str, Any] = field(default_factory=dict)
     start: WarmStart | None = field(default=None, repr=False, compare=False)
+    polished: WarmStart | None = field(default=None, repr=False, compare=False)
 
     def to_dict(self) -> dict[str, Any]:
         """The solution's outcome as a result states it: ``status`` the
@@ -169,8 +175,8 @@ def _node_outputs(nlp: EventNLP, X: np.ndarray, U: np.ndarray, t: np.ndarray,
 
 
 def _solution(nlp: EventNLP, raw: Mapping[str, Any], grid: PhaseGrid, pg: np.ndarray,
-              total_solve: float, stats: dict[str, Any], start: WarmStart | None = None
-              ) -> OCPSolution:
+              total_solve: float, stats: dict[str, Any], start: WarmStart | None = None,
+              polished: WarmStart | None = None) -> OCPSolution:
     X, U = nlp.unpack(raw["v"])
     T_c = float(X[0, 13])
     t = nlp.node_times(grid, T_c)
@@ -183,7 +189,8 @@ def _solution(nlp: EventNLP, raw: Mapping[str, Any], grid: PhaseGrid, pg: np.nda
         iterations=total_iterations(phases) if phases else raw["iterations"],
         build_time_s=nlp.build_time_s, solve_time_s=total_solve,
         solver=nlp.tr.solver, N=nlp.N, crank_time_s=T_c,
-        t_s=t, states=states, controls=controls, outputs=outs, stats=stats, start=start)
+        t_s=t, states=states, controls=controls, outputs=outs, stats=stats, start=start,
+        polished=polished)
 
 
 def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
@@ -264,6 +271,10 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
         return float(ocp.target_rest_crank_rad + I * np.round((th - ocp.target_rest_crank_rad)
                                                               / I))
 
+    if start is not None and start.T_c is not None and free:
+        # a polished solution: the free-time solve on the grid that its cranking time fills
+        # with controller periods, where its nodes lie as they are (no move to another grid)
+        T_c0 = start.T_c
     # first solve: given T_c on the grid, or T_c free (time-scaled phases)
     grid = nlp.grid(T_c0, free)
     if not free:
@@ -316,12 +327,17 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
         # polish refines that optimum in a few iterations (from the point alone IPOPT took
         # 90 on crank-ocp.toml, and ended in another local optimum)
         lam2 = nlp.interpolate_multipliers(raw, nlp.node_times(grid, T_free), t2)
-        raw = nlp.solve(v2, b2, grid2, pg, progress=progress, lam=lam2)
+        raw = nlp.solve(v2, b2, grid2, pg, progress=progress, lam=lam2,
+                        resolve=None if start is None else resolve, polish=True)
         stats["polish"] = {"status": raw["status"], "iterations": raw["iterations"],
                            "solve_time_s": raw["solve_time_s"], "objective": raw["f"]}
         if raw["status"] not in _OK:
             _fail(nlp, raw, b2, grid2, pg, ocp, lim, False, stats)
         grid, b = grid2, b2
+    polished = None
+    if free:
+        polished = WarmStart(v=raw["v"], lam_x=raw["lam_x"], lam_g=raw["lam_g"], free=True,
+                             T_c=float(grid.T_c))
     grid = grid.fixed()
     total = time.perf_counter() - t_start
     stats["warm_start"] = ("compensation strategy" if warm is None and start is None else
@@ -333,7 +349,8 @@ def solve_event_ocp(ocp: TorqueOCP, setup: EventSetup, tr: Transcription, *,
     stats["wall_time_s"] = total
     stats["binding"] = nlp.constraint_report(raw["v"], b, grid, pg, float(grid.T_c))
     return _solution(nlp, raw, grid, pg, sum(s.get("solve_time_s", 0.0) for k, s in stats.items()
-                                             if k in ("first_solve", "polish")), stats, first)
+                                             if k in ("first_solve", "polish")), stats, first,
+                     polished)
 
 
 def _fail(nlp: EventNLP, raw: Mapping[str, Any], bounds: NLPBounds,

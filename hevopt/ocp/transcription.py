@@ -59,11 +59,20 @@ parameter took 2 and 4 iterations; 1e-6 took 8 and 9; 1e-8 took 2 and 77 (the sm
 left for another local optimum, as a start from the point alone does, 90 and 73)."""
 
 
+_RESOLVE_LINEAR: dict[str, Any] = {"mumps_permuting_scaling": 1, "mumps_pivot_order": 2}
+"""MUMPS's options for a re-solve's IPOPT calls (first solve and polish). Its default
+permutation (a weighted matching, MC64) and ordering cost 0.10-0.12 s in the symbolic
+factorisation of every call at N = 1000, most of a few-iteration call; the structural matching
+and AMD take 0.02 s and leave the iterations and objectives of the 8 benchmark cars as they
+were (docs/speed.md). Cold solves keep MUMPS's defaults: the catalogue's baselines hold their
+numbers, and the structural matching is sensitive to the ordering (with MUMPS's automatic one
+it took a re-solve to its iteration limit, 15, where the defaults took 4)."""
+
 _RESOLVE: tuple[dict[str, Any], ...] = (
     {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-4,
-     "warm_start_mult_bound_push": 1e-4, "mu_init": 1e-4, "max_iter": 15},
+     "warm_start_mult_bound_push": 1e-4, "mu_init": 1e-4, "max_iter": 15, **_RESOLVE_LINEAR},
     {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-3,
-     "warm_start_mult_bound_push": 1e-3, "mu_init": 1e-3, "max_iter": 25},
+     "warm_start_mult_bound_push": 1e-3, "mu_init": 1e-3, "max_iter": 25, **_RESOLVE_LINEAR},
 )
 """IPOPT's options for a start from another vehicle's solution and multipliers (a study's
 re-solve on a parametric NLP, :mod:`hevopt.ocp.warm`), tried in turn. Measured on
@@ -202,7 +211,7 @@ class EventNLP:
         self.g_fun = self._stage_nlp.constraint_function
         self.build_time_s = time.perf_counter() - t0
         self._progress_solver: ca.Function | None = None
-        self._warm_solvers: dict[tuple[bool, int | None], ca.Function] = {}
+        self._warm_solvers: dict[tuple[bool, int | None, bool], ca.Function] = {}
 
     # -- stage functions ----------------------------------------------------------------------
     def _unpack(self, z: ca.SX, pg: ca.SX, q: ca.SX
@@ -492,14 +501,18 @@ class EventNLP:
         return {"lam_g": np.concatenate([G.ravel(), lg[N * nrk:]]),
                 "lam_x": np.concatenate([Xz.ravel(), lx[N * nz:]])}
 
-    def warm_solver(self, progress: bool = False, resolve: int | None = None) -> ca.Function:
+    def warm_solver(self, progress: bool = False, resolve: int | None = None,
+                    polish: bool = False) -> ca.Function:
         """The IPOPT solver for a start from a solution and its multipliers: of this problem
         on another grid (the polish, :data:`_WARM_START`), or of another vehicle with the
-        options ``_RESOLVE[resolve]`` (:data:`_RESOLVE`)."""
-        key = (progress, resolve)
+        options ``_RESOLVE[resolve]`` (:data:`_RESOLVE`; ``polish``: a re-solve's polish,
+        :data:`_WARM_START` with :data:`_RESOLVE_LINEAR`)."""
+        key = (progress, resolve, polish)
         if key not in self._warm_solvers:
             opts = self._solver_options(progress=progress)
-            opts["ipopt"].update(_WARM_START if resolve is None else _RESOLVE[resolve])
+            opts["ipopt"].update(_WARM_START if resolve is None else
+                                 {**_WARM_START, **_RESOLVE_LINEAR} if polish else
+                                 _RESOLVE[resolve])
             if progress:
                 self.progress_solver()  # makes the progress callback
                 opts["iteration_callback"] = self._callback
@@ -508,16 +521,16 @@ class EventNLP:
 
     def solve(self, v0: np.ndarray, bounds: NLPBounds, grid: PhaseGrid,
               pg: np.ndarray, *, progress: bool = False, lam: Mapping[str, np.ndarray] | None
-              = None, resolve: int | None = None) -> dict[str, Any]:
+              = None, resolve: int | None = None, polish: bool = False) -> dict[str, Any]:
         """Solve once; returns the raw solution, the solver's status and statistics.
 
         ``lam`` (``lam_x``, ``lam_g``): initial multipliers, from which (and ``v0``) IPOPT
-        starts as they are (:meth:`warm_solver`; ``resolve``: they are another vehicle's, and
-        the index of the options in :data:`_RESOLVE`).
+        starts as they are (:meth:`warm_solver`; ``resolve``: a re-solve, from another
+        vehicle's solution with the options ``_RESOLVE[resolve]`` or, ``polish``, its polish).
         """
         solver = self.progress_solver() if progress else self.solver
         if lam is not None and self.tr.solver == "ipopt":
-            solver = self.warm_solver(progress, resolve)
+            solver = self.warm_solver(progress, resolve, polish)
         p = np.concatenate([pg, self.theta, grid.Q.T.ravel()])
         args: dict[str, Any] = dict(x0=v0, p=p, **bounds.args())
         if lam is not None:

@@ -9,10 +9,20 @@ as in a cold solve (:func:`hevopt.ocp.solve_event_ocp`), and the solution is che
 one is (the solver's status; the caller re-simulates it with :func:`hevopt.ocp.resimulate` on
 the NLP returned beside it).
 
+Which start. A cold solve's free-time solve runs on the grid of the middle of the
+cranking-time bounds, and its polish moves every node of the cranking phase to the controller
+grid of the solution's cranking time. When that move is large (:data:`POLISHED_START_SHIFT`,
+judged on the nominal), a car starts from its anchor's *polished* solution, and its free-time
+solve runs on the grid that the anchor's cranking time fills with controller periods: the
+nodes stay where they are, and the polish moves them by the few periods the car's cranking
+time differs. On ``crank-ocp.toml`` this took the median re-solve from 10 to 5 iterations and
+the anchors from 186 iterations to 26, every car ending at a lower objective. Otherwise a car
+starts from its anchor's first (free-time) solve.
+
 Anchors. How many iterations a warm start needs grows with how far the car is from the
-solution it starts from, mostly in mass: on ``crank-ocp.toml`` at N = 1000, cars within a few
-percent of the nominal's mass took 10 iterations, 5-20 % heavier ones 24-127 or fell back to a
-cold solve (``benchmarks/bench_study.py``). The resolver therefore keeps a lattice of anchors:
+solution it starts from, mostly in mass: on ``crank-ocp.toml`` at N = 1000, from the nominal
+alone, the two cars within 1 % of its mass took 5 iterations, four others 6-31, and two (5 and
+18 % heavier) fell back to a cold solve (``benchmarks/bench_study.py``). The resolver therefore keeps a lattice of anchors:
 the nominal vehicle with its numbers :data:`ANCHOR_KEYS` (its mass) scaled by ``1 + k step``
 (:data:`ANCHOR_STEP`, ``k`` an integer per key), each solved once per worker when a car first
 needs it, from its neighbour towards the nominal, and a car starts from the anchor nearest to
@@ -49,7 +59,8 @@ if TYPE_CHECKING:
     from ..simulate import EventSetup
     from .problem import TorqueOCP, Transcription
 
-__all__ = ["ANCHOR_KEYS", "ANCHOR_STEP", "BUILD_COUNT", "MAX_ANCHOR", "Anchor", "OCPResolver"]
+__all__ = ["ANCHOR_KEYS", "ANCHOR_STEP", "BUILD_COUNT", "MAX_ANCHOR", "POLISHED_START_SHIFT",
+           "Anchor", "OCPResolver", "polish_shift"]
 
 BUILD_COUNT = {"parametric": 0, "rebuilt": 0}
 """NLPs this process built for resolvers: the parametric ones, and the ones a vehicle of
@@ -62,10 +73,19 @@ ANCHOR_STEP = 1.0 / 15.0
 ANCHOR_KEYS: tuple[str, ...] = ("mass_kg",)
 """The vehicle's numbers (:meth:`hevopt.params.VehicleParams.with_changes` names) the anchors
 span. The mass: what moves a re-solve's iterations most. Spanning the half-shaft stiffness too
-(``("mass_kg", "k_Ds")``, filled as cars need it; measured with 100 kg steps) took the median
-on the benchmark's 8 cars from 10 to 7 iterations at N = 1000, but solved 10 anchors instead
-of 5 (316 iterations against 181) and on the tests' small problem it gained nothing (median
-6.5 either way, one car 9 -> 13): not the default (docs/speed.md)."""
+(``("mass_kg", "k_Ds")``, filled as cars need it) left the median on the benchmark's 8 cars
+at 5 iterations at N = 1000 (from polished anchors), but solved 10 anchors instead of 5 (234
+iterations against 26, one of them cold), and on the tests' small problem it gained nothing
+(median 6.5 either way, from first solves): not the default (docs/speed.md)."""
+
+POLISHED_START_SHIFT = 0.15
+"""Re-solves start from their anchor's polished solution when the nominal's polish moved its
+cranking phase by more than this fraction of its intervals (:func:`polish_shift`), else from
+the anchor's first solve. Measured: ``crank-ocp.toml`` at N = 1000 (the middle of its bounds
+0.525 s, the solution 0.430 s: 22 %) took a median of 5 iterations from the polished
+solutions against 10 (8 cars, the anchors 26 iterations against 186); the tests' small start
+(0.200 s against 0.182 s at 2 ms: 10 %) a median of 17 against 9 (15 cars), its free-time
+solves leaving the polished anchor's cranking time for another local optimum."""
 
 MAX_ANCHOR = 6
 """Anchors at most this many steps from the nominal (+/-40 % of its mass); a car further away
@@ -99,8 +119,15 @@ class Anchor:
 
     @property
     def start(self) -> WarmStart:
+        """Its first solve's primal and multipliers."""
         assert self.solution.start is not None
         return self.solution.start
+
+    def start_for(self, polished: bool) -> WarmStart:
+        """What its cars start from: its polished solution when ``polished`` (and the
+        cranking time is free), else :attr:`start`."""
+        return (self.solution.polished if polished and self.solution.polished is not None
+                else self.start)
 
 
 @dataclass
@@ -122,6 +149,10 @@ class OCPResolver:
         The numbers the anchors span (:data:`ANCHOR_KEYS`).
     anchors
         The anchors solved so far, by index.
+    polished_start
+        Whether re-solves start from their anchor's polished solution (see the module);
+        ``None``: decided from the nominal's polish when the resolver is built
+        (:data:`POLISHED_START_SHIFT`).
     solves
         Re-solves so far by how they went (``warm``, ``cold``, ``rebuilt``).
     """
@@ -133,10 +164,14 @@ class OCPResolver:
     anchor_step: float = ANCHOR_STEP
     anchor_keys: tuple[str, ...] = ANCHOR_KEYS
     anchors: dict[tuple[int, ...], Anchor] = field(default_factory=dict)
+    polished_start: bool | None = None
     solves: dict[str, int] = field(default_factory=lambda: {"warm": 0, "cold": 0,
                                                              "rebuilt": 0})
 
     def __post_init__(self) -> None:
+        if self.polished_start is None:
+            self.polished_start = polish_shift(self.nlp, self.ocp, self.nominal) \
+                > POLISHED_START_SHIFT
         zero = self._zero
         if zero not in self.anchors:
             v = self.nlp.setup.vehicle
@@ -202,7 +237,7 @@ class OCPResolver:
         setup = self._anchor_setup(values)
         nlp = self.nlp.for_setup(setup)
         try:
-            sol, mode, its, _ = self._warm_or_cold(setup, nlp, prev.start)
+            sol, mode, its, _ = self._warm_or_cold(setup, nlp, self._start(prev))
             anchor = Anchor(index=index, values=values, solution=sol, iterations=its, mode=mode)
         except NoSolutionError:
             # no solution there: its cars start from the neighbour
@@ -253,6 +288,9 @@ class OCPResolver:
         info["warm_iterations"] = spent
         return sol, "warm", spent, info
 
+    def _start(self, anchor: Anchor) -> WarmStart:
+        return anchor.start_for(bool(self.polished_start))
+
     def _parent(self, index: tuple[int, ...]) -> tuple[int, ...] | None:
         """The anchor ``index`` starts from: its last non-zero entry one step closer to 0
         (``None`` for the nominal)."""
@@ -294,8 +332,8 @@ class OCPResolver:
                         anchor_wall_time_s=time.perf_counter() - ta)
             parent = self._parent(anchor.index)
             sol, mode, its, more = self._warm_or_cold(
-                setup, nlp, anchor.start, progress,
-                fallback=None if parent is None else self.anchors[parent].start)
+                setup, nlp, self._start(anchor), progress,
+                fallback=None if parent is None else self._start(self.anchors[parent]))
             info.update(more)
             # every solver run for this vehicle: the failed warm starts and the one that
             # counts (the anchors it needed apart, in anchor_iterations)
@@ -305,6 +343,18 @@ class OCPResolver:
         info["phases"] = [p["phase"] for p in solve_phases(sol.stats)]
         _release_freed_memory()
         return replace(sol, stats={**sol.stats, "resolve": info}), nlp
+
+
+def polish_shift(nlp: EventNLP, ocp: TorqueOCP, solution: OCPSolution) -> float:
+    """How far a cold solve's polish moved the cranking phase: the intervals between the
+    free-time solve's grid (the middle of the cranking-time bounds) and the controller grid
+    of the solution, relative to the latter's (0 for a given cranking time)."""
+    lo, hi = ocp.crank_time_s
+    if solution.polished is None or hi <= lo:
+        return 0.0
+    first = nlp.grid(0.5 * (lo + hi), True).n_a
+    final = nlp.grid(solution.polished.T_c or 0.0, False).n_a
+    return abs(first - final) / max(final, 1)
 
 
 def _leaf(vehicle: Any, name: str) -> float:
