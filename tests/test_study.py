@@ -424,3 +424,15 @@ def test_samples_run_on_the_plant_and_sensors_the_base_names(tmp_path):
     assert got["peak_abs_accel"]["p50"] == pytest.approx(want.peak_abs_accel, rel=1e-12)
     assert got["peak_abs_accel_mounts"]["p50"] == pytest.approx(want.peak_abs_accel_mounts)
     assert abs(want.peak_abs_accel - driveline.peak_abs_accel) > 1e-3
+
+
+def test_a_torque_ocp_sample_skips_the_sweep_no_metric_reads():
+    from hevopt.study.run import without_unread_sweep
+
+    problem = load_problem(PROBLEMS / "crank-ocp.toml")
+    assert problem.spec.pareto_crank_times_s == (0.35, 0.5, 0.7)
+    lean = without_unread_sweep(problem, ("ocp.objective", "ocp.iterations"))
+    assert lean.spec.pareto_crank_times_s == ()
+    assert lean.spec.ocp == problem.spec.ocp and lean.vehicle == problem.vehicle
+    kept = without_unread_sweep(problem, ("ocp.objective", "pareto.0.objective"))
+    assert kept is problem

@@ -19,15 +19,16 @@ time differs. On ``crank-ocp.toml`` this took the median re-solve from 10 to 5 i
 the anchors from 186 iterations to 26, every car ending at a lower objective. Otherwise a car
 starts from its anchor's first (free-time) solve.
 
-Anchors. How many iterations a warm start needs grows with how far the car is from the
-solution it starts from, mostly in mass: on ``crank-ocp.toml`` at N = 1000, from the nominal
-alone, the two cars within 1 % of its mass took 5 iterations, four others 6-31, and two (5 and
-18 % heavier) fell back to a cold solve (``benchmarks/bench_study.py``). The resolver therefore keeps a lattice of anchors:
-the nominal vehicle with its numbers :data:`ANCHOR_KEYS` (its mass) scaled by ``1 + k step``
-(:data:`ANCHOR_STEP`, ``k`` an integer per key), each solved once per worker when a car first
-needs it, from its neighbour towards the nominal, and a car starts from the anchor nearest to
-it. An anchor's solution depends only on ``k``, a car's only on the car and its anchor, so the
-results do not depend on the order the samples arrive in, nor on how many workers share them.
+Anchors. How many iterations a warm start needs grows with how far the car is from the solution
+it starts from, mostly in mass: on ``crank-ocp.toml`` at N = 1000, from the nominal alone, the
+two cars within 1 % of its mass took 5 iterations, four others 6-31, and two (5 and 18 %
+heavier) fell back to a cold solve (``benchmarks/bench_study.py``). The resolver therefore
+keeps a lattice of anchors: the nominal vehicle with its numbers :data:`ANCHOR_KEYS` (its mass)
+scaled by ``1 + k step`` (:data:`ANCHOR_STEP`, ``k`` an integer per key), each solved once per
+worker when a car first needs it, from its neighbour towards the nominal, and a car starts from
+the anchor nearest to it. An anchor's solution depends only on ``k``, a car's only on the car
+and its anchor, so the results do not depend on the order the samples arrive in, nor on how
+many workers share them.
 
 Fallbacks. A warm start that needs more iterations than its options allow has left the
 anchor's neighbourhood: it is tried again with larger bound pushes and first barrier parameter

@@ -22,7 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -297,6 +297,17 @@ def _ocp_resolver(task: StudyTask) -> Any:
         return None
 
 
+def without_unread_sweep(problem: Any, metrics: Sequence[str]) -> Any:
+    """A torque-OCP sample without its base's Pareto sweep when no metric reads it (a
+    ``pareto`` path): each sweep point is a solve from the compensation strategy, most of a
+    sample's time (``crank-ocp.toml``: three points of 113-128 iterations beside a warm re-solve
+    of 5), for rows the study does not collect."""
+    if any(m.split(".", 1)[0] == "pareto" for m in metrics):
+        return problem
+    spec = dataclasses.replace(problem.spec, pareto_crank_times_s=())
+    return dataclasses.replace(problem, spec=spec)
+
+
 def task_digest(task: StudyTask) -> str:
     """A digest of what a study's samples start from (the key of a worker's kept objects)."""
     import hashlib
@@ -316,6 +327,7 @@ def _run_kind(task: StudyTask, index: int, base: dict[str, Any], vdata: dict[str
     if task.kind == "torque-ocp":
         from .execute import worker_context
 
+        problem = without_unread_sweep(problem, task.metrics)
         # one NLP a worker, re-solved for each sample from the nominal solution
         resolver = worker_context(f"ocp-resolver:{task_digest(task)}",
                                   lambda: _ocp_resolver(task))
