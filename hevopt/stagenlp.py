@@ -117,6 +117,7 @@ class StageNLP:
         self.t_jac = ca.Function("term_jac", [xN, pg], [JN.nz[:]])
         self.t_hess = ca.Function("term_hess", [xN, pg, lam_f, lamN],
                                   [HN.nz[:], HNu.nz[:], ca.gradient(lagN, xN)])
+        self._problems: dict[str, tuple[dict[str, ca.MX], dict[str, Any]]] = {}
         self.jit_info = "off"
         self.f_eval_fast = self.f_eval
         if jit:
@@ -147,7 +148,24 @@ class StageNLP:
         return ca.MX(s, ca.vertcat(ca.vec(vals), valN)[perm.tolist()])
 
     def nlp(self, solver: str, opts: Mapping[str, Any]) -> ca.Function:
-        """An ``nlpsol`` for this NLP; parameters ``p = [pg, vec(Q)]``."""
+        """An ``nlpsol`` for this NLP; parameters ``p = [pg, vec(Q)]``.
+
+        The NLP's functions are built once per solver plugin and shared by every ``nlpsol``
+        made here (a warm start's options make another): each set took 34 MB at N = 1000.
+        """
+        if solver not in self._problems:
+            self._problems[solver] = self._problem(solver)
+        nlp, extra = self._problems[solver]
+        o = dict(opts)
+        # the parameters' multipliers are never read; CasADi would compute them after every
+        # solve by reverse AD through the stage functions on its virtual machine: 0.1 s a
+        # call at N = 1000, a quarter of a two-iteration warm re-solve (docs/speed.md)
+        o.setdefault("calc_lam_p", False)
+        o.update(extra)
+        return ca.nlpsol("torque_ocp", solver, nlp, o)
+
+    def _problem(self, solver: str) -> tuple[dict[str, ca.MX], dict[str, Any]]:
+        """The NLP's expressions and the options that hand ``solver`` its functions."""
         N, nx, nz, nc = self.N, self.nx, self.nz, self.nc
         nrk = nx + nc
         V = ca.MX.sym("V", self.n_var)
@@ -200,11 +218,7 @@ class StageNLP:
                            lam_dyn[:, N - 1])
         grad_lag = ca.vertcat(ca.vec(gLm), gLN) + shift
         nlp = {"x": V, "p": P, "f": f, "g": g}
-        o = dict(opts)
-        # the parameters' multipliers are never read; CasADi would compute them after every
-        # solve by reverse AD through the stage functions on its virtual machine: 0.1 s a
-        # call at N = 1000, a quarter of a two-iteration warm re-solve (docs/speed.md)
-        o.setdefault("calc_lam_p", False)
+        o: dict[str, Any] = {}
         if solver == "ipopt":
             hess = self._block_diag(self.Hu_sp, self.HNu_sp, Hum, HNu)
             o["cache"] = {
@@ -229,7 +243,7 @@ class StageNLP:
         else:  # pragma: no cover - guarded by the parser
             raise ValueError(f"unknown solver {solver!r}")
         self.constraint_function = ca.Function("g", [V, P], [g_fast])
-        return ca.nlpsol("torque_ocp", solver, nlp, o)
+        return nlp, o
 
 
 CASADI_OPENBLAS = Path(ca.__file__).parent / "libcasadi-tp-openblas.so.0"

@@ -66,7 +66,8 @@ factorisation of every call at N = 1000, most of a few-iteration call; the struc
 and AMD take 0.02 s and leave the iterations and objectives of the 8 benchmark cars as they
 were (docs/speed.md). Cold solves keep MUMPS's defaults: the catalogue's baselines hold their
 numbers, and the structural matching is sensitive to the ordering (with MUMPS's automatic one
-it took a re-solve to its iteration limit, 15, where the defaults took 4)."""
+it took a re-solve to its iteration limit, 15, where the defaults took 4). The price: the
+re-solves' polish has an IPOPT instance of its own, 28 MB at N = 1000."""
 
 _RESOLVE: tuple[dict[str, Any], ...] = (
     {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-4,
@@ -507,7 +508,8 @@ class EventNLP:
         on another grid (the polish, :data:`_WARM_START`), or of another vehicle with the
         options ``_RESOLVE[resolve]`` (:data:`_RESOLVE`; ``polish``: a re-solve's polish,
         :data:`_WARM_START` with :data:`_RESOLVE_LINEAR`)."""
-        key = (progress, resolve, polish)
+        # a re-solve's polish takes the same options whatever its first solve's: one solver
+        key = (progress, None if polish else resolve, polish and resolve is not None)
         if key not in self._warm_solvers:
             opts = self._solver_options(progress=progress)
             opts["ipopt"].update(_WARM_START if resolve is None else
