@@ -151,7 +151,7 @@ class StageNLP:
         """An ``nlpsol`` for this NLP; parameters ``p = [pg, vec(Q)]``.
 
         The NLP's functions are built once per solver plugin and shared by every ``nlpsol``
-        made here (a warm start's options make another): each set took 34 MB at N = 1000.
+        made here (a warm start's options make another): each set took 6 MB at N = 1000.
         """
         if solver not in self._problems:
             self._problems[solver] = self._problem(solver)

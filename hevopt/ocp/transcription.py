@@ -63,7 +63,7 @@ _RESOLVE_LINEAR: dict[str, Any] = {"mumps_permuting_scaling": 1, "mumps_pivot_or
 """MUMPS's options for a re-solve's IPOPT calls (first solve and polish). Its default
 permutation (a weighted matching, MC64) and ordering cost 0.10-0.12 s in the symbolic
 factorisation of every call at N = 1000, most of a few-iteration call; the structural matching
-and AMD take 0.02 s and leave the iterations and objectives of the 8 benchmark cars as they
+and AMF take 0.02 s and leave the iterations and objectives of the 8 benchmark cars as they
 were (docs/speed.md). Cold solves keep MUMPS's defaults: the catalogue's baselines hold their
 numbers, and the structural matching is sensitive to the ordering (with MUMPS's automatic one
 it took a re-solve to its iteration limit, 15, where the defaults took 4). The price: the
