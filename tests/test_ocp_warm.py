@@ -142,7 +142,7 @@ def test_a_failed_warm_start_falls_back_to_the_cold_solve(robust_start, monkeypa
 
     for opts in tr_mod._RESOLVE:
         monkeypatch.setitem(opts, "max_iter", 1)
-    keys = [(False, k, False) for k in range(len(tr_mod._RESOLVE))]
+    keys = [(False, k) for k in range(len(tr_mod._RESOLVE))]
     for k in keys:
         nlp._warm_solvers.pop(k, None)
     try:

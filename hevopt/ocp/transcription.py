@@ -212,7 +212,7 @@ class EventNLP:
         self.g_fun = self._stage_nlp.constraint_function
         self.build_time_s = time.perf_counter() - t0
         self._progress_solver: ca.Function | None = None
-        self._warm_solvers: dict[tuple[bool, int | None, bool], ca.Function] = {}
+        self._warm_solvers: dict[tuple[bool, str | int], ca.Function] = {}
 
     # -- stage functions ----------------------------------------------------------------------
     def _unpack(self, z: ca.SX, pg: ca.SX, q: ca.SX
@@ -508,8 +508,11 @@ class EventNLP:
         on another grid (the polish, :data:`_WARM_START`), or of another vehicle with the
         options ``_RESOLVE[resolve]`` (:data:`_RESOLVE`; ``polish``: a re-solve's polish,
         :data:`_WARM_START` with :data:`_RESOLVE_LINEAR`)."""
-        # a re-solve's polish takes the same options whatever its first solve's: one solver
-        key = (progress, None if polish else resolve, polish and resolve is not None)
+        # three option sets: a cold solve's polish, a re-solve's first solve (by ``resolve``),
+        # and a re-solve's polish (the same whatever its first solve's options: one solver)
+        name: str | int = ("polish" if resolve is None else "resolve-polish" if polish
+                           else resolve)
+        key = (progress, name)
         if key not in self._warm_solvers:
             opts = self._solver_options(progress=progress)
             opts["ipopt"].update(_WARM_START if resolve is None else
