@@ -436,3 +436,20 @@ def test_a_torque_ocp_sample_skips_the_sweep_no_metric_reads():
     assert lean.spec.ocp == problem.spec.ocp and lean.vehicle == problem.vehicle
     kept = without_unread_sweep(problem, ("ocp.objective", "pareto.0.objective"))
     assert kept is problem
+
+
+def test_a_metric_in_words_keeps_its_words_in_the_sample_tables(tmp_path):
+    from hevopt.study.tables import sample_table, write_csv
+
+    records = [{"sample": i, "status": "ok", "values": {"vehicle.inertia.mass_kg": m},
+                "metrics": {"ocp.stats.resolve.mode": mode, "ocp.iterations": its}}
+               for i, (m, mode, its) in enumerate([(1450.0, "warm", 5), (1750.0, "cold", 95)])]
+    records.append({"sample": 2, "status": "failed", "reason": "no solution",
+                    "values": {"vehicle.inertia.mass_kg": 1600.0}})
+    table = sample_table(records, ["vehicle.inertia.mass_kg"],
+                         ["ocp.stats.resolve.mode", "ocp.iterations"], [])
+    assert table.column("ocp.stats.resolve.mode").to_pylist() == ["warm", "cold", None]
+    assert table.column("ocp.iterations").to_pylist() == [5.0, 95.0, None]
+    with open(write_csv(table, tmp_path / "samples.csv"), newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [r["ocp.stats.resolve.mode"] for r in rows] == ["warm", "cold", ""]

@@ -2,8 +2,9 @@
 
 Columns: ``sample``, ``status`` (``ok`` / ``failed``), ``reason``, ``wall_time_s``, one column
 per parameter (its dotted key), one per metric (``<event>.<strategy>.<metric>`` or the dotted
-result path), and for event and compare bases one ``<event>.<strategy>.failure`` per run (empty
-when it reached its goal). Metrics a failed run has no value for are null (empty in the CSV).
+result path; a number, or text when the result holds words there), and for event and compare
+bases one ``<event>.<strategy>.failure`` per run (empty when it reached its goal). Metrics a
+failed run has no value for are null (empty in the CSV).
 """
 
 from __future__ import annotations
@@ -27,16 +28,22 @@ def sample_table(records: Sequence[Mapping[str, Any]], keys: Sequence[str],
         "reason": pa.array([r.get("reason") for r in rows], pa.string()),
         "wall_time_s": pa.array([float(r.get("wall_time_s", 0.0)) for r in rows], pa.float64()),
     }
+    def strings(vals: list[Any]) -> Any:
+        return pa.array([None if v is None else str(v) for v in vals], pa.string())
+
     for k in keys:
         vals = [r["values"].get(k) for r in rows]
         if any(isinstance(v, str) for v in vals):
-            cols[k] = pa.array([None if v is None else str(v) for v in vals], pa.string())
+            cols[k] = strings(vals)
         elif all(isinstance(v, int) and not isinstance(v, bool) for v in vals):
             cols[k] = pa.array(vals, pa.int64())  # an integer key (a choice of integers)
         else:
             cols[k] = pa.array([None if v is None else float(v) for v in vals], pa.float64())
     for c in metric_columns:
         vals = [(r.get("metrics") or {}).get(c) for r in rows]
+        if any(isinstance(v, str) for v in vals):  # a word of the result (a solve's mode)
+            cols[c] = strings(vals)
+            continue
         cols[c] = pa.array([float(v) if isinstance(v, int | float) and not isinstance(v, bool)
                             else None for v in vals], pa.float64())
     for c in run_columns:
