@@ -348,3 +348,14 @@ def test_a_study_retunes_the_default_gain_on_the_sample_vehicle():
     retuned = _retuned(default_gain_on(car), heavy)
     assert retuned.source == DEFAULT_GAIN_SOURCE and retuned.gain_f is not None
     assert nominal.gain_f is not None and retuned.gain_f != pytest.approx(nominal.gain_f)
+
+
+def test_a_dotted_path_placeholder_spans_dots_and_a_name_placeholder_does_not():
+    from hevopt.keyref import find
+
+    dotted = find("study", "requirements.events.start.ocp_feedback.peak_abs_accel", "max")
+    assert dotted is not None and dotted.table == "requirements.<metric...>"
+    assert find("study", "requirements", "peak_abs_accel").name == "<metric...>"
+    # a one-name placeholder stays one name
+    assert find("compare", "paper.start", "ocp") is not None
+    assert find("compare", "paper.start.extra", "ocp") is None

@@ -53,9 +53,11 @@ class Key:
     ----------
     table
         The dotted table as files spell it (``""`` top level, ``"parameter[]"`` an array of
-        tables; ``<...>`` a part that stands for any name).
+        tables; ``<...>`` a part that stands for any name, ``<name...>`` (ending in ``...``)
+        for a dotted path of names).
     name
-        The key (``<...>``: any name, as the description says).
+        The key (``<...>``: any name, as the description says; ``<name...>``: a dotted path,
+        a TOML key in quotes).
     type
         The getter that reads it: ``number``, ``integer``, ``string``, ``boolean``,
         ``numbers``, ``strings``, ``path``, ``table``, ``tables``, ``any`` (a string or a
@@ -100,8 +102,8 @@ class Key:
 @functools.lru_cache(maxsize=512)
 def _pattern(spelt: str) -> re.Pattern[str]:
     parts = re.split(r"(<[^>]+>)", spelt)
-    return re.compile("".join(r"[^.\[\]]+" if p.startswith("<") else re.escape(p)
-                              for p in parts if p))
+    return re.compile("".join((r"[^\[\]]+" if p.endswith("...>") else r"[^.\[\]]+")
+                              if p.startswith("<") else re.escape(p) for p in parts if p))
 
 
 def allowed_text(getter: str, bounds: dict[str, Any]) -> str:

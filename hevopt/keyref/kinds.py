@@ -235,10 +235,12 @@ STUDY = [
         "event metrics, or dotted result paths, each once"),
     key("", "requirements", "table", "", None, "bounds on the metrics, checked on every "
         "sample"),
-    key("requirements", "<metric>", "table", "", Varies("one per metric given"),
-        "bounds on one of the study's metrics (max and/or min)"),
-    key("requirements.<metric>", "max", "number", "", None, "upper bound (the metric's unit)"),
-    key("requirements.<metric>", "min", "number", "", None, "lower bound"),
+    key("requirements", "<metric...>", "table", "", Varies("one per metric given"),
+        "bounds on one of the study's metrics (max and/or min); a dotted result path in "
+        "quotes"),
+    key("requirements.<metric...>", "max", "number", "", None,
+        "upper bound (the metric's unit)"),
+    key("requirements.<metric...>", "min", "number", "", None, "lower bound"),
 ]
 
 OBSERVER_DESIGN = [
