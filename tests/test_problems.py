@@ -75,6 +75,15 @@ def test_problem_solves_from_the_cli(path, tmp_path, capsys):
             assert {"met", "rule", "ocp_feedback", "compensation_feedback"} <= set(target)
     if path.name == "paper-start-stop.toml":  # it compares all strategies, at both events
         assert set(result["targets"]) == {"start", "stop"}
+    if path.name == "fleet-crank-ocp.toml":  # the warm re-solves at N = 1000 (docs/studies.md)
+        import csv
+        import statistics
+
+        with open(out / "samples.csv", newline="") as f:
+            rows = list(csv.DictReader(f))
+        modes = [r["ocp.stats.resolve.mode"] for r in rows]
+        assert set(modes) <= {"warm", "cold"} and modes.count("warm") >= 0.75 * len(rows)
+        assert statistics.median(float(r["ocp.iterations"]) for r in rows) <= 12
     # the numbers as recorded before the code was restructured (tests/catalogue_baseline.py);
     # problems added since have no recorded result
     recorded = catalogue_baseline.load(path.stem)
